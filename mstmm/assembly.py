@@ -1,0 +1,226 @@
+"""Automatic deduction of the overall transfer equation ``U_all Z_all = 0``.
+
+State vectors are transferred from every leaf (free end, fixed end, cut) along the
+oriented tree to the root (waviness paper eq. 8, the path matrices ``T``); each
+multi-input rigid body adds its geometric equations (eq. 3, 9-10); the root adds its
+boundary relation.  The known boundary components (eq. 12-14) are removed, leaving the
+square reduced matrix ``U_bar`` of eq. 15.  Loads (external forces, base-acceleration
+inertia loads) ride along as extra columns, so the same pass gives the right-hand sides
+of the inhomogeneous (forced) transfer equation.
+
+Everything is batched over frequency: one pass handles arrays of shape (n_freq, ...).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional, Sequence
+
+import numpy as np
+
+from mstmm.elements import Beam, Hinge, RigidBody
+from mstmm.transfer import (C_CUT, beam_matrix, hinge_matrix, rigid_load,
+                            rigid_matrices)
+
+
+@dataclass(frozen=True)
+class Load:
+    """One load column: point forces/moments on rigid bodies, uniform loads on beams.
+
+    rigid : dict body id -> list of (force (3,), moment (3,), at (3,))  [N], [N m], [m]
+    beam : dict beam id -> force per length (3,)  [N/m]
+    """
+
+    name: str
+    rigid: dict
+    beam: dict
+
+
+def input_load(system, inp) -> Load:
+    """The load column of an :class:`~mstmm.system.Input` (unit amplitude).
+
+    A base acceleration ``a d`` is represented in coordinates relative to the moving
+    ground: every body carries the inertia load ``-m a d`` at its centre of mass and every
+    beam ``-rho A a d`` per length, with the ground held fixed.
+    """
+    d = np.asarray(inp.direction, dtype=float)
+    if inp.kind == "base_acceleration":
+        rigid = {b.id: [(-b.mass * d, None, b.cm)] for b in system.bodies
+                 if isinstance(b, RigidBody) and b.mass > 0}
+        beam = {b.id: -b.rho * b.A * d for b in system.bodies
+                if isinstance(b, Beam) and b.rho > 0}
+        return Load(inp.name, rigid, beam)
+    p = system.point(inp.point)
+    if inp.kind == "force":
+        return Load(inp.name, {p.body: [(d, None, p.at)]}, {})
+    return Load(inp.name, {p.body: [(None, d, p.at)]}, {})
+
+
+@dataclass
+class Evaluation:
+    """Result of one pass over the tree.
+
+    rows : ndarray, shape (n_freq, n, n + n_loads)
+        ``[U_bar | u]`` so that ``U_bar z + u = 0`` (no loads: ``u`` has no columns).
+    inputs : dict element id -> list of ndarray, shape (n_freq, 12, n + n_loads)
+        State vectors at the input ends of kept elements, as maps of ``[z; 1]``.
+    """
+
+    rows: np.ndarray
+    inputs: dict
+    n: int
+
+    @property
+    def U(self) -> np.ndarray:
+        return self.rows[:, :, :self.n]
+
+    @property
+    def u(self) -> np.ndarray:
+        return self.rows[:, :, self.n:]
+
+
+class Assembler:
+    """Builds the reduced overall transfer matrix of a :class:`~mstmm.system.System`."""
+
+    def __init__(self, system):
+        self.system = system
+        self.topo = system.topology
+        self.n = self.topo.n_unknowns
+        self._leaf = {}
+        for b_index, b in enumerate(self.topo.boundaries):
+            E = np.zeros((12, self.n))
+            E[list(b.unknown), range(b.offset, b.offset + b.size)] = 1.0
+            self._leaf[b_index] = E
+        self._rigid_cache = {}
+
+    # ----------------------------------------------------------------- leaves
+    def _leaf_state(self, ie, ncol) -> np.ndarray:
+        E = np.zeros((12, ncol))
+        E[:, :self.n] = self._leaf[ie.boundary]
+        if ie.kind == "cut" and ie.sign < 0:
+            E = C_CUT @ E
+        return E
+
+    def _scales(self):
+        L0 = self.system.length_scale
+        ks = []
+        for h in self.system.hinges:
+            ks += [k for k in h.k if np.isfinite(k)]
+        for b in self.system.bodies:
+            if isinstance(b, Beam):
+                ks.append(b.E * b.A / b.length)
+        k0 = float(np.exp(np.mean(np.log(ks)))) if ks else 1.0
+        F0 = k0 * L0
+        return np.array([L0] * 3 + [1.0] * 3 + [F0 * L0] * 3 + [F0] * 3)
+
+    def column_scales(self) -> np.ndarray:
+        """Physical scale of every unknown of ``z`` (m, rad, N m, N) for conditioning."""
+        comp = self._scales()
+        s = np.empty(self.n)
+        for b in self.topo.boundaries:
+            s[b.offset:b.offset + b.size] = comp[list(b.unknown)]
+        return s
+
+    def row_scales(self) -> np.ndarray:
+        """Physical scale of every equation: the root's 12 rows, then 6 per geometric
+        equation (position, rotation)."""
+        comp = self._scales()
+        n_geo = (self.topo.n_rows - 12) // 6
+        return np.concatenate([comp] + [comp[:6]] * n_geo)
+
+    # ----------------------------------------------------------------- the pass
+    def evaluate(self, omega, loads: Sequence[Load] = (), keep=None, damped=False,
+                 beta: Optional[float] = None) -> Evaluation:
+        """One pass from the leaves to the root.
+
+        Parameters
+        ----------
+        omega : ndarray, shape (n_freq,)  [rad/s]
+        loads : sequence of Load
+            Extra right-hand-side columns.
+        keep : None, True or set of element ids
+            Whose input-end states to return (True: all).
+        damped : bool
+            Complex transfer matrices with hinge dampings and Rayleigh beta.
+        beta : float, optional
+            Rayleigh stiffness-proportional damping [s] (default: the system's).
+        """
+        omega = np.atleast_1d(np.asarray(omega, dtype=float))
+        nf = omega.size
+        sysm = self.system
+        topo = self.topo
+        beta = sysm.stiffness_proportional if beta is None else beta
+        nl = len(loads)
+        ncol = self.n + nl
+        dtype = complex if damped else float
+        outputs = {}
+        kept = {}
+        geo_rows = []
+        for eid in topo.order:
+            oe = topo.elements[eid]
+            el = sysm.by_id[eid]
+            T_in = []
+            for ie in oe.inputs:
+                if ie.kind == "child":
+                    T_in.append(outputs.pop(ie.child))
+                else:
+                    T_in.append(np.broadcast_to(self._leaf_state(ie, ncol), (nf, 12, ncol)))
+            if keep is True or (keep and eid in keep):
+                kept[eid] = T_in
+            if isinstance(el, Hinge):
+                U = hinge_matrix(el, omega, damped=damped, beta=beta)
+                T_out = U @ T_in[0]
+            elif isinstance(el, Beam):
+                dist = [ld.beam.get(eid, np.zeros(3)) for ld in loads]
+                if any(np.any(f) for f in dist):
+                    U, u = beam_matrix(el, omega, reversed_=oe.beam_reversed, damped=damped,
+                                       beta=beta, loads=np.array(dist))
+                    T_out = U @ T_in[0]
+                    T_out[:, :, self.n:] += u
+                else:
+                    U = beam_matrix(el, omega, reversed_=oe.beam_reversed, damped=damped,
+                                    beta=beta)
+                    T_out = U @ T_in[0]
+            else:
+                at = [ie.at for ie in oe.inputs]
+                Us, Hs = rigid_matrices(el, at, oe.out_at, omega)
+                T_out = Us[0] @ T_in[0]
+                if T_out.dtype != dtype:
+                    T_out = T_out.astype(dtype)
+                for U, T in zip(Us[1:], T_in[1:]):
+                    # only the M, Q rows/columns of U_r (r >= 2) are non-zero
+                    T_out[:, 6:12] += U[:, 6:12, 6:12] @ T[:, 6:12]
+                for k, ld in enumerate(loads):
+                    for F, M, P in ld.rigid.get(eid, ()):
+                        T_out[:, :, self.n + k] += rigid_load(el, at[0], oe.out_at, F, M, P)
+                for H, T in zip(Hs[1:], T_in[1:]):
+                    geo_rows.append(Hs[0] @ T_in[0] - H @ T)
+            outputs[eid] = T_out
+        T_root = outputs.pop(topo.root)
+        E_root = np.zeros((12, ncol))
+        E_root[:, :self.n] = self._leaf[0]
+        rows = np.concatenate([T_root - E_root] + geo_rows, axis=1) if geo_rows else \
+            (T_root - E_root)
+        if rows.dtype != dtype:
+            rows = rows.astype(dtype)
+        return Evaluation(rows, kept, self.n)
+
+    def matrix(self, omega, damped=False) -> np.ndarray:
+        """Reduced overall transfer matrix ``U_bar(omega)``, shape (n_freq, n, n)."""
+        return self.evaluate(omega, damped=damped).U
+
+    def scaled_matrix(self, omega, chunk: int = 256) -> np.ndarray:
+        """Non-dimensional ``U_bar`` (same zeros and determinant sign), undamped.
+
+        Columns are multiplied by the physical size of each unknown
+        (:meth:`column_scales`) and rows divided by that of each equation
+        (:meth:`row_scales`).  Both scalings are constant and positive, so the roots and
+        sign changes of ``det`` are those of eq. 16, while the entries become comparable.
+        """
+        omega = np.atleast_1d(np.asarray(omega, dtype=float))
+        cs = self.column_scales()
+        rs = self.row_scales()[:, None]
+        out = np.empty((omega.size, self.n, self.n))
+        for i in range(0, omega.size, chunk):
+            out[i:i + chunk] = self.matrix(omega[i:i + chunk]) * cs / rs
+        return out

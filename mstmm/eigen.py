@@ -1,0 +1,312 @@
+"""Natural frequencies from the characteristic equation ``det(U_bar(omega)) = 0`` (eq. 16).
+
+The search never silently misses a mode:
+
+1. *Bracket* on a frequency grid with a well-conditioned criterion: the sign of the
+   determinant of the row- and column-scaled ``U_bar`` (:meth:`Assembler.scaled_matrix`).
+2. *Refine* every sign change with Brent's method on ``sign(det) * sigma_min`` (smooth
+   and linear near a simple root) to ``rtol`` (default 1e-12).
+3. *Look twice* where no sign change shows: every local dip of ``log|det|`` is
+   re-scanned finely, which resolves near-coincident pairs; if no sign change appears
+   there the smallest singular value is minimised, and a minimum at zero is a root of
+   even multiplicity (repeated roots of symmetric systems do not change the sign).
+4. *Count* every root's multiplicity as the number of vanishing singular values.
+5. *Verify* the count against the independent global formulation
+   (:mod:`mstmm.global_form`: exact for rigid bodies and hinges, a converged FE estimate
+   for beams).  A shortfall triggers a denser search and then a search seeded at the
+   oracle's frequencies; whatever remains is reported in :attr:`ModalResult.verified`
+   and :attr:`ModalResult.notes`, never hidden.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+from scipy.optimize import brentq, minimize_scalar
+
+from mstmm.assembly import Assembler
+
+TWO_PI = 2.0 * np.pi
+
+
+@dataclass(frozen=True)
+class Root:
+    """A root of the characteristic equation."""
+
+    omega: float          # [rad/s]
+    multiplicity: int
+    sigma_min: float      # smallest singular value of the scaled U_bar at the root
+    how: str              # "sign change", "dip re-scan", "minimum", "oracle seed"
+
+    @property
+    def frequency_hz(self) -> float:
+        return self.omega / TWO_PI
+
+
+@dataclass
+class ModalResult:
+    """Natural frequencies of a system in a band, with verification metadata.
+
+    Attributes
+    ----------
+    roots : list of Root
+        Distinct roots, ascending.
+    frequencies_hz : ndarray, shape (n_modes,)
+        Natural frequencies [Hz], each repeated root listed ``multiplicity`` times.
+    expected_count : int or None
+        Modes in the band by the independent global formulation.
+    verified : bool
+        The count matches the independent estimate.
+    """
+
+    system: object
+    roots: list
+    fmin_hz: float
+    fmax_hz: float
+    expected_count: Optional[int]
+    verified: bool
+    grid_points: int
+    elapsed_s: float
+    notes: list = field(default_factory=list)
+    oracle_hz: Optional[np.ndarray] = None
+
+    @property
+    def frequencies_hz(self) -> np.ndarray:
+        out = []
+        for r in self.roots:
+            out += [r.frequency_hz] * r.multiplicity
+        return np.array(out)
+
+    @property
+    def omegas(self) -> np.ndarray:
+        return TWO_PI * self.frequencies_hz
+
+    @property
+    def repeated(self) -> list:
+        return [r for r in self.roots if r.multiplicity > 1]
+
+    def close_pairs(self, rel=0.01) -> list:
+        """Pairs of distinct roots closer than ``rel`` (relative): near-coincident modes."""
+        r = self.roots
+        return [(a, b) for a, b in zip(r[:-1], r[1:])
+                if b.omega - a.omega < rel * b.omega]
+
+    def __len__(self):
+        return int(sum(r.multiplicity for r in self.roots))
+
+
+class RootFinder:
+    """Root search on the scaled reduced transfer matrix of one system."""
+
+    def __init__(self, system, rtol: float = 1e-12):
+        self.system = system
+        self.asm = Assembler(system)
+        self.rtol = rtol
+        self.evaluations = 0
+
+    # scalar criteria -------------------------------------------------------------
+    def _svals(self, w):
+        S = self.asm.scaled_matrix(np.array([w]))[0]
+        self.evaluations += 1
+        sign, _ = np.linalg.slogdet(S)
+        return sign, np.linalg.svd(S, compute_uv=False)
+
+    def signed_sigma(self, w) -> float:
+        sign, s = self._svals(w)
+        return float(sign * s[-1]) if sign != 0 else 0.0
+
+    def sigma_min(self, w) -> float:
+        return float(self._svals(w)[1][-1])
+
+    def multiplicity(self, w, delta: float = 1e-6) -> tuple:
+        """Number of singular values that vanish at ``w``, and the smallest one.
+
+        A singular value *vanishes* when it is at least 100 times smaller at ``w`` than the
+        smallest singular value at ``w (1 +- delta)`` -- a scale-free test: at a root
+        refined to 1e-12 the null directions shrink by ~1e6, the others do not.
+        """
+        _, s0 = self._svals(w)
+        _, s_lo = self._svals(w * (1 - delta))
+        _, s_hi = self._svals(w * (1 + delta))
+        away = min(s_lo[-1], s_hi[-1])
+        if away < 1e4 * np.finfo(float).eps * s0[0]:      # numerically singular around
+            return 0, float(s0[-1] / s0[0])
+        return int(np.sum(s0 < 1e-2 * away)), float(s0[-1] / s0[0])
+
+    def _vfit(self, x: float) -> float:
+        """Sharpen the kink of ``sigma_min`` (a V at an even root) by intersecting the
+        secant lines through two points on each side; a few passes reach ~1e-13."""
+        h = 1e-6 * x
+        for _ in range(6):
+            xs = x + h * np.array([-2.0, -1.0, 1.0, 2.0])
+            f = [self.sigma_min(v) for v in xs]
+            kl = (f[1] - f[0]) / h
+            kr = (f[3] - f[2]) / h
+            if not (kl < 0 < kr):
+                break
+            # left line f1 + kl (t - x1), right line f2 + kr (t - x2)
+            t = (f[2] - f[1] + kl * xs[1] - kr * xs[2]) / (kl - kr)
+            step = abs(t - x)
+            x = float(t)
+            if step < 1e-13 * x:
+                break
+            h = max(min(h, 100 * step), 1e-11 * x)
+        return x
+
+    # searches --------------------------------------------------------------------
+    def _refine(self, a, b, how) -> Root:
+        w = brentq(self.signed_sigma, a, b, xtol=1e-14 * b, rtol=max(self.rtol, 4.5e-16),
+                   maxiter=200)
+        m, smin = self.multiplicity(w)
+        return Root(w, max(m, 1), smin, how)
+
+    def scan(self, w):
+        """Scaled determinant sign and log-magnitude on a grid (batched)."""
+        sign = np.empty(w.size)
+        logd = np.empty(w.size)
+        for i in range(0, w.size, 256):
+            s, l = np.linalg.slogdet(self.asm.scaled_matrix(w[i:i + 256]))
+            sign[i:i + 256], logd[i:i + 256] = s, l
+        self.evaluations += w.size
+        return sign, logd
+
+    def search_interval(self, a, b, n, how="sign change", depth=0):
+        """All roots in [a, b] using ``n`` grid points, with dip re-scans."""
+        w = np.linspace(a, b, n)
+        sign, logd = self.scan(w)
+        roots = []
+        changes = set()
+        for i in np.nonzero(sign == 0)[0]:
+            m, smin = self.multiplicity(w[i])
+            roots.append(Root(w[i], max(m, 1), smin, how))
+        for i in np.nonzero(sign[:-1] * sign[1:] < 0)[0]:
+            roots.append(self._refine(w[i], w[i + 1], how))
+            changes.update((i, i + 1))
+        # dips of log|det| with no sign change beside them: hidden pairs or even roots
+        for i in range(1, n - 1):
+            if not (logd[i] < logd[i - 1] and logd[i] < logd[i + 1]):
+                continue
+            if sign[i - 1] * sign[i] < 0 or sign[i] * sign[i + 1] < 0:
+                continue
+            roots += self._dip(w[i - 1], w[i + 1], depth)
+        return roots
+
+    def _dip(self, a, b, depth):
+        if depth < 2:
+            sub = self.search_interval(a, b, 33, how="dip re-scan", depth=depth + 1)
+            if sub:
+                return sub
+        res = minimize_scalar(self.sigma_min, bounds=(a, b), method="bounded",
+                              options={"xatol": 1e-13 * b, "maxiter": 500})
+        m, smin = self.multiplicity(res.x)
+        if m >= 1:
+            x = self._vfit(float(res.x))
+            m, smin = self.multiplicity(x)
+            return [Root(x, max(m, 1), smin, "minimum")]
+        return []
+
+
+def _merge(roots, rel=1e-9):
+    roots = sorted(roots, key=lambda r: r.omega)
+    out = []
+    for r in roots:
+        if out and r.omega - out[-1].omega <= rel * r.omega:
+            if r.multiplicity > out[-1].multiplicity:
+                out[-1] = r
+            continue
+        out.append(r)
+    return out
+
+
+def natural_frequencies(system, fmax_hz: float, fmin_hz: float = 0.0, *,
+                        grid_points: Optional[int] = None, verify: bool = True,
+                        rtol: float = 1e-12, beam_elements: int = 24) -> ModalResult:
+    """Natural frequencies of ``system`` in ``(fmin_hz, fmax_hz]``.
+
+    Parameters
+    ----------
+    fmax_hz, fmin_hz : float  [Hz]
+        Band.  Zero-frequency (rigid-body) modes of ungrounded systems are not roots of
+        eq. 16 searched here; ``fmin_hz`` is raised to a small positive value.
+    grid_points : int, optional
+        Bracketing grid size (default: 4 points per expected mode, at least 600).
+    verify : bool
+        Check the count against :class:`mstmm.global_form.GlobalModel`.
+    rtol : float
+        Relative tolerance of the refined roots.
+    beam_elements : int
+        Elements per beam in the independent FE estimate.
+
+    Returns
+    -------
+    ModalResult
+    """
+    t0 = time.perf_counter()
+    if not fmax_hz > 0:
+        raise ValueError(f"fmax_hz must be > 0, got {fmax_hz}")
+    if fmin_hz < 0 or fmin_hz >= fmax_hz:
+        raise ValueError(f"need 0 <= fmin_hz < fmax_hz, got {fmin_hz}, {fmax_hz}")
+    finder = RootFinder(system, rtol=rtol)
+    wmax = TWO_PI * fmax_hz
+    wmin = max(TWO_PI * fmin_hz, 1e-5 * wmax)
+    oracle = None
+    expected = None
+    notes = []
+    if verify:
+        from mstmm.global_form import GlobalModel
+        gm = GlobalModel(system, beam_elements=beam_elements)
+        oracle = gm.frequencies_hz(fmax_hz=fmax_hz * 1.05, fmin_hz=wmin / TWO_PI)
+        in_band = oracle[(oracle > wmin / TWO_PI) & (oracle <= fmax_hz)]
+        expected = int(in_band.size)
+    n = grid_points or max(600, 4 * (expected or 0) + 200)
+    roots = _merge(finder.search_interval(wmin, wmax, n))
+    has_beams = any(getattr(b, "is_beam", False) for b in system.bodies)
+    edge = 2e-3 if has_beams else 1e-8
+
+    def count(rs, lo=wmin, hi=wmax):
+        return sum(r.multiplicity for r in rs if lo < r.omega <= hi)
+
+    def verified(rs):
+        if expected is None:
+            return True
+        # modes within the FE error of the band edges may legitimately differ
+        band = oracle[(oracle > wmin / TWO_PI * (1 + edge)) & (oracle <= fmax_hz * (1 - edge))]
+        got = count(rs, wmin * (1 + edge), wmax * (1 - edge))
+        return got == band.size
+
+    tries = 0
+    while verify and not verified(roots) and tries < 2:
+        tries += 1
+        n *= 4
+        notes.append(f"count {count(roots)} != independent estimate {expected}: "
+                     f"re-searched with {n} grid points")
+        roots = _merge(roots + finder.search_interval(wmin, wmax, n))
+    if verify and not verified(roots):
+        for f in oracle:
+            w = TWO_PI * f
+            if not (wmin < w <= wmax):
+                continue
+            if any(abs(r.omega - w) < 0.02 * w for r in roots if r.how == "oracle seed"):
+                continue
+            lo, hi = max(wmin, 0.98 * w), min(wmax, 1.02 * w)
+            new = finder.search_interval(lo, hi, 201, how="oracle seed")
+            roots = _merge(roots + new)
+        notes.append("searched around every frequency of the independent estimate")
+    ok = verified(roots)
+    if not ok:
+        msg = (f"{system.name}: found {count(roots)} modes in ({fmin_hz}, {fmax_hz}] Hz, "
+               f"the independent global formulation has {expected}")
+        notes.append(msg)
+        warnings.warn(msg, RuntimeWarning, stacklevel=2)
+    for a, b in zip(roots[:-1], roots[1:]):
+        if b.omega - a.omega < 0.01 * b.omega:
+            notes.append(f"near-coincident pair {a.frequency_hz:.6g} / {b.frequency_hz:.6g} Hz")
+    for r in roots:
+        if r.multiplicity > 1:
+            notes.append(f"repeated root x{r.multiplicity} at {r.frequency_hz:.6g} Hz")
+    return ModalResult(system, roots, wmin / TWO_PI, fmax_hz, expected, ok, n,
+                       time.perf_counter() - t0, notes, oracle)

@@ -1,0 +1,277 @@
+"""Mode shapes, augmented eigenvectors and their inner products (waviness paper eq. 22-23).
+
+At a natural frequency the null vector of ``U_bar`` (singular value decomposition, as in
+the paper) gives the boundary states; one more pass over the tree gives the state vector
+at every connection point.  The augmented eigenvector ``V^k`` collects the motion of
+every rigid body and the mode shape of every beam.  Inner products are evaluated in
+"energy coordinates":
+
+* mass coordinates ``y`` with ``<M V, W> = y_V . y_W``: ``sqrt(m) v_C`` and
+  ``J_C^(1/2) theta`` per rigid body; ``sqrt(w_g rho A) u(s_g)`` and
+  ``sqrt(w_g rho I_p) theta_x(s_g)`` at the Gauss points of every beam;
+* strain coordinates with ``<K V, W> = e_V . e_W``: ``q / sqrt(k)`` and ``m / sqrt(k_r)``
+  per hinge direction; ``sqrt(w_g / EA) Q_x`` etc. along every beam.
+
+``K_s`` computed from the internal forces is independent of ``M_s`` computed from the
+motion, so ``K_s = omega_s^2 M_s`` (eq. 23) is a genuine check.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from mstmm.assembly import Assembler
+from mstmm.elements import Beam, Hinge, RigidBody, skew
+from mstmm.transfer import beam_frame, beam_states_along, hinge_matrix
+
+DIRS = ("x", "y", "z", "rx", "ry", "rz")
+
+
+def _sqrtm_psd(J):
+    w, V = np.linalg.eigh(J)
+    return (V * np.sqrt(np.clip(w, 0, None))) @ V.T
+
+
+def _gauss(beam: Beam, omega: float):
+    EI = beam.E * min(beam.Iy, beam.Iz)
+    bl = (omega ** 2 * beam.rho * beam.A / EI) ** 0.25 * beam.length if beam.rho > 0 else 0.0
+    ng = int(16 + 4 * np.ceil(bl))
+    x, w = np.polynomial.legendre.leggauss(ng)
+    L = beam.length
+    return 0.5 * L * (x + 1.0), 0.5 * L * w
+
+
+@dataclass
+class ModeShape:
+    """One mode: frequency, boundary vector and the state at every input end.
+
+    Attributes
+    ----------
+    omega : float  [rad/s]
+    z : ndarray, shape (n,)
+        Reduced boundary vector (``Z_bar_all`` of eq. 15), scaled to unit modal mass.
+    inputs : dict element id -> list of ndarray, shape (12,)
+        State vectors at the element's input ends.
+    """
+
+    system: object
+    omega: float
+    z: np.ndarray
+    inputs: dict
+
+    @property
+    def frequency_hz(self) -> float:
+        return self.omega / (2 * np.pi)
+
+    def scaled(self, c: float) -> "ModeShape":
+        return ModeShape(self.system, self.omega, self.z * c,
+                         {k: [v * c for v in vs] for k, vs in self.inputs.items()})
+
+    # ------------------------------------------------------------------ motion
+    def body_motion(self, eid: int):
+        """``(p1, r1, theta)``: first input end of a rigid body, its motion and rotation."""
+        oe = self.system.topology.elements[eid]
+        Z = self.inputs[eid][0]
+        return np.asarray(oe.inputs[0].at), Z[0:3], Z[3:6]
+
+    def motion(self, body: int, at) -> np.ndarray:
+        """Motion ``[r (3), theta (3)]`` of the material point ``at`` of ``body``."""
+        el = self.system.element(body)
+        at = np.asarray(at, dtype=float)
+        if isinstance(el, RigidBody):
+            p1, r, th = self.body_motion(body)
+            return np.concatenate([r - skew(at - p1) @ th, th])
+        if isinstance(el, Beam):
+            oe = self.system.topology.elements[body]
+            s = self.system.beam_coordinate(el, at)
+            s_in = el.length - s if oe.beam_reversed else s
+            Z = beam_states_along(el, self.omega, oe.beam_reversed, [s_in],
+                                  self.inputs[body][0][:, None])[0, :, 0]
+            return Z[:6]
+        raise ValueError(f"element {body} is a hinge; points lie on bodies")
+
+    def point_motion(self, name: str) -> np.ndarray:
+        p = self.system.point(name)
+        return self.motion(p.body, p.at)
+
+    def hinge_forces(self, eid: int) -> np.ndarray:
+        """``[M (3), Q (3)]`` transmitted by a hinge (global frame)."""
+        return self.inputs[eid][0][6:12]
+
+    # ------------------------------------------------------------------ energies
+    @cached_property
+    def mass_coordinates(self) -> dict:
+        """Element id -> mass coordinates (see module docstring)."""
+        return self.mass_coords(self.omega)
+
+    @cached_property
+    def strain_coordinates(self) -> dict:
+        """Element id -> strain coordinates (see module docstring)."""
+        return self.strain_coords(self.omega)
+
+    def mass_coords(self, quad_omega: float) -> dict:
+        """Mass coordinates with beam quadrature chosen for ``quad_omega``."""
+        out = {}
+        for b in self.system.bodies:
+            if isinstance(b, RigidBody):
+                if b.mass == 0:
+                    continue
+                p1, r, th = self.body_motion(b.id)
+                vC = r - skew(b.cm - p1) @ th
+                out[b.id] = np.concatenate([np.sqrt(b.mass) * vC, _sqrtm_psd(b.inertia) @ th])
+            elif b.rho > 0:
+                oe = self.system.topology.elements[b.id]
+                s, w = _gauss(b, quad_omega)
+                Z = beam_states_along(b, self.omega, oe.beam_reversed, s,
+                                      self.inputs[b.id][0][:, None])[:, :, 0]
+                R = beam_frame(b, oe.beam_reversed)
+                th_x = Z[:, 3:6] @ R[:, 0]
+                out[b.id] = np.concatenate([
+                    (np.sqrt(w * b.rho * b.A)[:, None] * Z[:, 0:3]).ravel(),
+                    np.sqrt(w * b.rho * b.Ip) * th_x])
+        return out
+
+    def strain_coords(self, quad_omega: float) -> dict:
+        """Strain coordinates with beam quadrature chosen for ``quad_omega``."""
+        out = {}
+        for el in self.system.elements:
+            if isinstance(el, Hinge):
+                MQ = self.hinge_forces(el.id)
+                R = el.frame
+                m_loc, q_loc = R.T @ MQ[0:3], R.T @ MQ[3:6]
+                with np.errstate(divide="ignore"):
+                    ft = np.where(np.isinf(el.k), 0.0, 1.0 / np.sqrt(el.k))
+                    fr = np.where(np.isinf(el.kr), 0.0, 1.0 / np.sqrt(el.kr))
+                out[el.id] = np.concatenate([q_loc * ft, m_loc * fr])
+            elif isinstance(el, Beam):
+                oe = self.system.topology.elements[el.id]
+                s, w = _gauss(el, quad_omega)
+                Z = beam_states_along(el, self.omega, oe.beam_reversed, s,
+                                      self.inputs[el.id][0][:, None])[:, :, 0]
+                R = beam_frame(el, oe.beam_reversed)
+                m_loc = Z[:, 6:9] @ R
+                q_loc = Z[:, 9:12] @ R
+                out[el.id] = np.concatenate([
+                    np.sqrt(w / (el.E * el.A)) * q_loc[:, 0],
+                    np.sqrt(w / (el.G * el.J)) * m_loc[:, 0],
+                    np.sqrt(w / (el.E * el.Iy)) * m_loc[:, 1],
+                    np.sqrt(w / (el.E * el.Iz)) * m_loc[:, 2]])
+        return out
+
+    @property
+    def modal_mass(self) -> float:
+        """``M_s = <M V^s, V^s>`` [kg (generalised)]."""
+        return float(sum(v @ v for v in self.mass_coordinates.values()))
+
+    @property
+    def modal_stiffness(self) -> float:
+        """``K_s = <K V^s, V^s>`` from the internal forces [N/m (generalised)]."""
+        return float(sum(v @ v for v in self.strain_coordinates.values()))
+
+    @property
+    def modal_damping_coefficient(self) -> float:
+        """``C_s = <C V^s, V^s>`` from the hinge dampers (eq. 26), without Rayleigh beta."""
+        total = 0.0
+        for el in self.system.hinges:
+            if not (np.any(el.c) or np.any(el.cr)):
+                continue
+            MQ = self.hinge_forces(el.id)
+            R = el.frame
+            for k, c, f in ((el.k, el.c, R.T @ MQ[3:6]), (el.kr, el.cr, R.T @ MQ[0:3])):
+                with np.errstate(divide="ignore"):
+                    d = np.where(np.isinf(k), 0.0, f / np.where(np.isinf(k), 1.0, k))
+                total += float(np.sum(c * d ** 2))
+        return total
+
+    def kinetic_energy_by_body(self) -> dict:
+        """Body id -> fraction of the modal kinetic energy, split in x y z rx ry rz."""
+        mc = self.mass_coordinates
+        tot = sum(v @ v for v in mc.values())
+        out = {}
+        for eid, v in mc.items():
+            el = self.system.element(eid)
+            if isinstance(el, RigidBody):
+                parts = v ** 2
+            else:
+                n3 = (v.size * 3) // 4
+                tr = v[: n3].reshape(-1, 3)
+                parts = np.concatenate([(tr ** 2).sum(0), [0.0, 0.0, float(v[n3:] @ v[n3:])]])
+                R = el.frame
+                rot = parts[5]
+                parts[3:6] = rot * R[:, 0] ** 2
+            out[eid] = dict(zip(DIRS, parts / tot))
+        return out
+
+    def strain_energy_by_element(self) -> dict:
+        """Element id -> fraction of the modal strain energy."""
+        sc = self.strain_coordinates
+        tot = sum(v @ v for v in sc.values()) or 1.0
+        return {eid: float(v @ v) / tot for eid, v in sc.items()}
+
+
+def inner_mass(a: ModeShape, b: ModeShape) -> float:
+    """``<M V^a, V^b>`` (eq. 23)."""
+    if a.omega == b.omega:
+        ma, mb = a.mass_coordinates, b.mass_coordinates
+    else:   # same beam quadrature for both
+        om = max(a.omega, b.omega)
+        ma, mb = a.mass_coords(om), b.mass_coords(om)
+    return float(sum(ma[k] @ mb[k] for k in ma))
+
+
+def inner_stiffness(a: ModeShape, b: ModeShape) -> float:
+    """``<K V^a, V^b>`` (eq. 23)."""
+    if a.omega == b.omega:
+        sa, sb = a.strain_coordinates, b.strain_coordinates
+    else:
+        om = max(a.omega, b.omega)
+        sa, sb = a.strain_coords(om), b.strain_coords(om)
+    return float(sum(sa[k] @ sb[k] for k in sa))
+
+
+def shapes_at(system, omega: float, multiplicity: int = 1, asm: Assembler = None) -> list:
+    """Mode shape(s) at a natural frequency ``omega`` [rad/s], unit modal mass.
+
+    For a repeated root the ``multiplicity`` null vectors are orthonormalised with
+    Gram-Schmidt in the augmented inner product ``<M V, W>``.
+    """
+    asm = asm or Assembler(system)
+    S = asm.scaled_matrix(np.array([omega]))[0]
+    _, _, Vh = np.linalg.svd(S)
+    cs = asm.column_scales()
+    Zs = (Vh[-multiplicity:].T * cs[:, None])          # (n, m)
+    ev = asm.evaluate(np.array([omega]), keep=True)
+    raw = []
+    for j in range(multiplicity):
+        z = Zs[:, j]
+        inputs = {eid: [T[0] @ z for T in Ts] for eid, Ts in ev.inputs.items()}
+        raw.append(ModeShape(system, float(omega), z, inputs))
+    shapes = []
+    for sh in raw:                    # Gram-Schmidt in <M ., .>
+        for q in shapes:
+            c = inner_mass(sh, q)
+            sh = ModeShape(system, sh.omega, sh.z - c * q.z,
+                           {k: [v - c * w for v, w in zip(vs, q.inputs[k])]
+                            for k, vs in sh.inputs.items()})
+        mm = sh.modal_mass
+        if mm <= 0:
+            raise ValueError(f"mode at {omega / 2 / np.pi:.6g} Hz has no kinetic energy "
+                             "(a massless mechanism)")
+        sh = sh.scaled(1.0 / np.sqrt(mm))
+        y = np.concatenate(list(sh.mass_coordinates.values()))
+        if y[np.argmax(np.abs(y))] < 0:
+            sh = sh.scaled(-1.0)
+        shapes.append(sh)
+    return shapes
+
+
+def mode_shapes(result) -> list:
+    """All mode shapes of a :class:`~mstmm.eigen.ModalResult`, in order of frequency."""
+    asm = Assembler(result.system)
+    out = []
+    for r in result.roots:
+        out += shapes_at(result.system, r.omega, r.multiplicity, asm)
+    return out
