@@ -91,7 +91,8 @@ class Assembler:
             E = np.zeros((12, self.n))
             E[list(b.unknown), range(b.offset, b.offset + b.size)] = 1.0
             self._leaf[b_index] = E
-        self._rigid_cache = {}
+        self._eq_cols = np.ones(self.n)
+        self._eq_rows = np.ones(self.n)
 
     # ----------------------------------------------------------------- leaves
     def _leaf_state(self, ie, ncol) -> np.ndarray:
@@ -119,14 +120,38 @@ class Assembler:
         s = np.empty(self.n)
         for b in self.topo.boundaries:
             s[b.offset:b.offset + b.size] = comp[list(b.unknown)]
-        return s
+        return s * self._eq_cols
 
     def row_scales(self) -> np.ndarray:
         """Physical scale of every equation: the root's 12 rows, then 6 per geometric
         equation (position, rotation)."""
         comp = self._scales()
         n_geo = (self.topo.n_rows - 12) // 6
-        return np.concatenate([comp] + [comp[:6]] * n_geo)
+        return np.concatenate([comp] + [comp[:6]] * n_geo) / self._eq_rows
+
+    def equilibrate(self, omega_samples, iterations: int = 12) -> None:
+        """Fix constant diagonal scalings that balance ``U_bar`` over a band.
+
+        Ruiz equilibration of the entrywise maximum of ``|U_bar|`` over
+        ``omega_samples`` [rad/s].  Constant positive scalings keep the roots and the
+        sign changes of ``det`` (eq. 16) and bring the largest singular value near 1.
+        """
+        self._eq_cols = np.ones(self.n)
+        self._eq_rows = np.ones(self.n)
+        Mx = np.abs(self.scaled_matrix(np.asarray(omega_samples, dtype=float))).max(axis=0)
+        r = np.ones(self.n)
+        c = np.ones(self.n)
+        for _ in range(iterations):
+            A = Mx * r[:, None] * c[None, :]
+            rm = A.max(axis=1)
+            rm[rm == 0] = 1.0
+            r /= np.sqrt(rm)
+            A = Mx * r[:, None] * c[None, :]
+            cm = A.max(axis=0)
+            cm[cm == 0] = 1.0
+            c /= np.sqrt(cm)
+        self._eq_rows = r
+        self._eq_cols = c
 
     # ----------------------------------------------------------------- the pass
     def evaluate(self, omega, loads: Sequence[Load] = (), keep=None, damped=False,

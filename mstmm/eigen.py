@@ -133,7 +133,7 @@ class RootFinder:
         _, s_lo = self._svals(w * (1 - delta))
         _, s_hi = self._svals(w * (1 + delta))
         away = min(s_lo[-1], s_hi[-1])
-        if away < 1e4 * np.finfo(float).eps * s0[0]:      # numerically singular around
+        if away < 100 * np.finfo(float).eps * s0[0]:      # numerically singular around
             return 0, float(s0[-1] / s0[0])
         return int(np.sum(s0 < 1e-2 * away)), float(s0[-1] / s0[0])
 
@@ -253,6 +253,7 @@ def natural_frequencies(system, fmax_hz: float, fmin_hz: float = 0.0, *,
     finder = RootFinder(system, rtol=rtol)
     wmax = TWO_PI * fmax_hz
     wmin = max(TWO_PI * fmin_hz, 1e-5 * wmax)
+    finder.asm.equilibrate(np.linspace(wmin, wmax, 9))
     oracle = None
     expected = None
     notes = []

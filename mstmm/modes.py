@@ -271,6 +271,9 @@ def shapes_at(system, omega: float, multiplicity: int = 1, asm: Assembler = None
 def mode_shapes(result) -> list:
     """All mode shapes of a :class:`~mstmm.eigen.ModalResult`, in order of frequency."""
     asm = Assembler(result.system)
+    w = result.omegas
+    if w.size:
+        asm.equilibrate(np.linspace(w.min(), w.max(), 9))
     out = []
     for r in result.roots:
         out += shapes_at(result.system, r.omega, r.multiplicity, asm)

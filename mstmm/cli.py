@@ -1,0 +1,146 @@
+"""The ``ufcmt`` command line: a thin layer over importable functions.
+
+Every analysis takes ``--json`` and then prints exactly one JSON document on stdout;
+logs go to stderr.  Models default to the bundled UFCMT model; ``--model PATH`` takes
+a TOML file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+import time
+
+log = logging.getLogger("ufcmt")
+
+
+def _load(path):
+    from mstmm.modelfile import default_model_path, load_model
+    return load_model(path or default_model_path())
+
+
+def modes_report(system, fmax_hz: float, fmin_hz: float = 0.0) -> dict:
+    """The ``ufcmt modes`` document (see DESIGN.md) for ``system``."""
+    from mstmm.classify import classify
+    from mstmm.eigen import natural_frequencies
+    from mstmm.modes import mode_shapes
+    t0 = time.perf_counter()
+    res = natural_frequencies(system, fmax_hz, fmin_hz)
+    shapes = mode_shapes(res)
+    refs = {int(r["n"]): r for r in system.references.get("modes", [])}
+    modes = []
+    for n, sh in enumerate(shapes, start=1):
+        ref = refs.get(n, {})
+        f_ref = ref.get("frequency_hz")
+        modes.append({
+            "n": n,
+            "frequency_hz": float(sh.frequency_hz),
+            "description": classify(sh).description,
+            "reference_hz": f_ref,
+            "paper_mstmm_hz": ref.get("paper_mstmm_hz"),
+            "rel_error_pct": (100.0 * (sh.frequency_hz - f_ref) / f_ref) if f_ref else None,
+        })
+    return {
+        "model": system.name,
+        "modes": modes,
+        "verified_count": res.verified,
+        "independent_count": res.expected_count,
+        "notes": res.notes,
+        "elapsed_s": time.perf_counter() - t0,
+    }
+
+
+def _print_modes(doc):
+    print(f"model: {doc['model']}   ({len(doc['modes'])} modes, independent count "
+          f"{doc['independent_count']}, verified: {doc['verified_count']})")
+    print(f"{'n':>3} {'f [Hz]':>11} {'test [Hz]':>10} {'paper [Hz]':>10} {'err %':>7}  shape")
+    for m in doc["modes"]:
+        ref = f"{m['reference_hz']:10.2f}" if m["reference_hz"] else " " * 10
+        pap = f"{m['paper_mstmm_hz']:10.2f}" if m.get("paper_mstmm_hz") else " " * 10
+        err = f"{m['rel_error_pct']:+7.2f}" if m["rel_error_pct"] is not None else " " * 7
+        print(f"{m['n']:>3} {m['frequency_hz']:11.4f} {ref} {pap} {err}  {m['description']}")
+    refs = [m for m in doc["modes"] if m["rel_error_pct"] is not None]
+    if refs:
+        import math
+        errs = [abs(m["rel_error_pct"]) for m in refs]
+        rms = math.sqrt(sum(e * e for e in errs) / len(errs))
+        print(f"vs reference: max |error| {max(errs):.2f} %, RMS {rms:.2f} % over {len(errs)} modes")
+    for note in doc["notes"]:
+        print(f"note: {note}")
+    print(f"elapsed {doc['elapsed_s']:.2f} s")
+
+
+def _cmd_modes(args):
+    system = _load(args.model)
+    doc = modes_report(system, args.fmax, args.fmin)
+    if args.json:
+        print(json.dumps(doc))
+    else:
+        _print_modes(doc)
+    return 0
+
+
+def _cmd_frf(args):
+    import numpy as np
+    from mstmm.response import frf_direct, frf_modal
+    system = _load(args.model)
+    f = np.linspace(args.fmin, args.fmax, args.points)
+    if args.method == "direct":
+        res = frf_direct(system, f, [args.input], [args.output])
+    else:
+        res = frf_modal(system, f, [args.input], [args.output], fmax_hz=args.modes_fmax
+                        or 2.0 * args.fmax)
+    H = res.channel(args.output, args.input)
+    if args.json:
+        print(json.dumps({"frequency_hz": f.tolist(), "real": H.real.tolist(),
+                          "imag": H.imag.tolist(), "input": args.input,
+                          "output": args.output, "method": args.method}))
+    else:
+        print(f"# {args.output} / {args.input} ({args.method}), model {system.name}")
+        print(f"{'f [Hz]':>12} {'|H|':>14} {'phase [deg]':>12}")
+        for fk, h in zip(f, H):
+            print(f"{fk:12.4f} {abs(h):14.6e} {np.degrees(np.angle(h)):12.3f}")
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="ufcmt", description=__doc__.splitlines()[0])
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logs on stderr")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("modes", help="natural frequencies and mode shapes")
+    p.add_argument("--model", help="model TOML file (default: the bundled UFCMT)")
+    p.add_argument("--fmax", type=float, default=1200.0, help="upper band edge [Hz]")
+    p.add_argument("--fmin", type=float, default=0.0, help="lower band edge [Hz]")
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.set_defaults(func=_cmd_modes)
+
+    p = sub.add_parser("frf", help="frequency response between an input and an output")
+    p.add_argument("--model", help="model TOML file (default: the bundled UFCMT)")
+    p.add_argument("--input", required=True, help="input channel, e.g. Fz or ag_z")
+    p.add_argument("--output", required=True, help="output channel, e.g. tip_rel_z")
+    p.add_argument("--fmin", type=float, default=1.0, help="[Hz]")
+    p.add_argument("--fmax", type=float, default=1500.0, help="[Hz]")
+    p.add_argument("--points", type=int, default=600)
+    p.add_argument("--method", choices=("direct", "modal"), default="direct")
+    p.add_argument("--modes-fmax", type=float, default=None,
+                   help="modal method: keep modes up to this frequency [Hz]")
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.set_defaults(func=_cmd_frf)
+
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
+                        stream=sys.stderr, format="%(levelname)s %(name)s: %(message)s")
+    from mstmm.elements import ModelError
+    try:
+        return args.func(args)
+    except (ModelError, KeyError, ValueError, FileNotFoundError) as err:
+        msg = err.args[0] if isinstance(err, KeyError) and err.args else err
+        print(f"ufcmt {args.command}: error: {msg}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
