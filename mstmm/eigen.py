@@ -210,7 +210,9 @@ class RootFinder:
         return []
 
 
-def _merge(roots, rel=1e-9):
+def _merge(roots, rel=1e-7):
+    """Merge roots found twice (closer than ``rel``: below what the multiplicity test
+    resolves, so a genuine pair that close is reported as one repeated root)."""
     roots = sorted(roots, key=lambda r: r.omega)
     out = []
     for r in roots:
@@ -233,7 +235,7 @@ def natural_frequencies(system, fmax_hz: float, fmin_hz: float = 0.0, *,
         Band.  Zero-frequency (rigid-body) modes of ungrounded systems are not roots of
         eq. 16 searched here; ``fmin_hz`` is raised to a small positive value.
     grid_points : int, optional
-        Bracketing grid size (default: 4 points per expected mode, at least 600).
+        Bracketing grid size (default: 16 points per expected mode, at least 1000).
     verify : bool
         Check the count against :class:`mstmm.global_form.GlobalModel`.
     rtol : float
@@ -263,7 +265,7 @@ def natural_frequencies(system, fmax_hz: float, fmin_hz: float = 0.0, *,
         oracle = gm.frequencies_hz(fmax_hz=fmax_hz * 1.05, fmin_hz=wmin / TWO_PI)
         in_band = oracle[(oracle > wmin / TWO_PI) & (oracle <= fmax_hz)]
         expected = int(in_band.size)
-    n = grid_points or max(600, 4 * (expected or 0) + 200)
+    n = grid_points or max(1000, 16 * (expected or 0) + 200)
     roots = _merge(finder.search_interval(wmin, wmax, n))
     has_beams = any(getattr(b, "is_beam", False) for b in system.bodies)
     edge = 2e-3 if has_beams else 1e-8
