@@ -1,0 +1,281 @@
+"""Model updating: fit uncertain parameters to measured natural frequencies.
+
+Parameters are dimensionless factors ``theta`` on groups of element fields (e.g. "the
+z stiffness of hinges 38 and 40"), prior 1, bounded to keep them physical.  The cost is
+
+    sum_i w_i ((f_i(theta) - f_i^test) / f_i^test)^2 + lambda sum_j (ln theta_j)^2
+
+(Tikhonov regularisation toward the prior), minimised in ``ln theta`` with
+``scipy.optimize.least_squares`` (trust-region reflective, bounds).
+
+Mode pairing cannot swap modes: at the prior the first ``n`` model modes are paired in
+order with the ``n`` measured ones; afterwards every evaluation pairs by mode-shape
+identity, tracking each paired mode by its mass-weighted MAC against the shapes of the
+previous accepted iterate (Hungarian assignment on MAC and frequency proximity).  The
+inner eigen solver is the global formulation (:mod:`mstmm.global_form`, beams as finite
+elements), which gives shapes for the MAC; the transfer-matrix frequencies of the result
+are computed afterwards and reported next to them.
+
+References
+----------
+M. I. Friswell, J. E. Mottershead, *Finite Element Model Updating in Structural Dynamics*,
+Kluwer 1995, ch. 7 (penalty methods, regularisation).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+from scipy.optimize import least_squares, linear_sum_assignment
+
+from mstmm.elements import Beam, Hinge, ModelError, RigidBody
+from mstmm.global_form import GlobalModel
+
+VECTOR_FIELDS = ("k", "kr", "c", "cr")
+SCALAR_FIELDS = ("mass", "E", "G")
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """A dimensionless factor on one or several element fields.
+
+    targets : tuple of (element id, field, index or None)
+        ``field`` in ``k kr c cr`` (hinge, ``index`` 0-2 in the hinge frame), ``mass``
+        (rigid body: scales mass and inertia together, i.e. density), ``E`` (beam:
+        scales E and G, the material stiffness).
+    lower, upper : float
+        Bounds of the factor.
+    """
+
+    name: str
+    targets: tuple
+    lower: float = 0.2
+    upper: float = 5.0
+    note: str = ""
+
+    def __post_init__(self):
+        if not (0 < self.lower <= 1.0 <= self.upper):
+            raise ModelError(f"bounds must satisfy 0 < lower <= 1 <= upper, got "
+                             f"[{self.lower}, {self.upper}]", element=f"parameter '{self.name}'",
+                             field="lower")
+
+
+def _scaled(el, fld, idx, factor):
+    if isinstance(el, Hinge) and fld in VECTOR_FIELDS:
+        v = np.array(getattr(el, fld), dtype=float)
+        if idx is None:
+            v = v * factor
+        else:
+            v[idx] *= factor
+        return dataclasses.replace(el, **{fld: v})
+    if isinstance(el, RigidBody) and fld == "mass":
+        return dataclasses.replace(el, mass=el.mass * factor,
+                                   inertia=np.asarray(el.inertia) * factor)
+    if isinstance(el, Beam) and fld == "E":
+        return dataclasses.replace(el, E=el.E * factor, G=el.G * factor)
+    raise ModelError(f"cannot scale field {fld!r} of a {type(el).__name__}", element=el.id,
+                     field=fld)
+
+
+def apply(system, params, theta):
+    """A copy of ``system`` with every parameter's factor applied."""
+    by_id = dict(system.by_id)
+    for p, t in zip(params, theta):
+        for eid, fld, idx in p.targets:
+            by_id[eid] = _scaled(by_id[eid], fld, idx, float(t))
+    return system.replace(elements=tuple(by_id[e.id] for e in system.elements))
+
+
+def _modes(system, n, beam_elements):
+    gm = GlobalModel(system, beam_elements=beam_elements)
+    f, V = gm.eig()
+    keep = f > 1e-6 * max(f.max(), 1.0)
+    f, V = f[keep], V[:, keep]
+    m = min(V.shape[1], n)
+    W = gm.M_full @ V[:, :m]
+    return f[:m], V[:, :m], W
+
+
+def mac(Va, Wa, Vb, Wb) -> np.ndarray:
+    """Mass-weighted MAC ``(a^T M b)^2 / ((a^T M a)(b^T M b))``, shape (n_a, n_b)."""
+    num = (Va.T @ Wb) ** 2
+    da = np.einsum("ij,ij->j", Va, Wa)
+    db = np.einsum("ij,ij->j", Vb, Wb)
+    return num / np.outer(da, db)
+
+
+@dataclass
+class CalibrationResult:
+    """Outcome of :func:`calibrate`.
+
+    Attributes
+    ----------
+    theta : ndarray  fitted factors
+    frequencies_prior_hz, frequencies_hz : ndarray  paired model frequencies (n_test,)
+    test_hz : ndarray
+    pairing : ndarray  model mode index (0-based) paired with each test mode
+    mac_to_prior : ndarray  MAC of each paired mode with its prior shape
+    in_order : bool  the paired modes are the first n model modes in order
+    """
+
+    system: object
+    params: list
+    theta: np.ndarray
+    test_hz: np.ndarray
+    frequencies_prior_hz: np.ndarray
+    frequencies_hz: np.ndarray
+    pairing: np.ndarray
+    mac_to_prior: np.ndarray
+    in_order: bool
+    cost: float
+    nfev: int
+    regularisation: float
+    notes: list = field(default_factory=list)
+
+    @property
+    def errors_pct(self) -> np.ndarray:
+        return 100 * (self.frequencies_hz - self.test_hz) / self.test_hz
+
+    @property
+    def max_error_pct(self) -> float:
+        return float(np.max(np.abs(self.errors_pct)))
+
+    @property
+    def rms_error_pct(self) -> float:
+        return float(np.sqrt(np.mean(self.errors_pct ** 2)))
+
+    def report(self) -> str:
+        """Plain-text report: parameters moved, frequencies before/after, pairing."""
+        lines = ["parameter                                  prior   fitted   change  bounds"]
+        for p, t in zip(self.params, self.theta):
+            flag = "  AT BOUND" if (t <= p.lower * 1.001 or t >= p.upper * 0.999) else ""
+            lines.append(f"{p.name[:40]:40s} {1.0:7.3f} {t:8.3f} {100 * (t - 1):+7.1f}%  "
+                         f"[{p.lower:g}, {p.upper:g}]{flag}")
+        e0 = 100 * (self.frequencies_prior_hz - self.test_hz) / self.test_hz
+        lines.append("")
+        lines.append(" n   test [Hz]  prior [Hz]  err %  fitted [Hz]  err %  MAC(prior)")
+        for i, (ft, f0, f1, m) in enumerate(zip(self.test_hz, self.frequencies_prior_hz,
+                                                self.frequencies_hz, self.mac_to_prior)):
+            lines.append(f"{i + 1:2d} {ft:11.2f} {f0:11.2f} {e0[i]:+6.2f} {f1:12.2f} "
+                         f"{self.errors_pct[i]:+6.2f}  {m:6.3f}")
+        lines.append(f"prior: max {np.max(np.abs(e0)):.2f} %, RMS {np.sqrt(np.mean(e0 ** 2)):.2f} %;"
+                     f" fitted: max {self.max_error_pct:.2f} %, RMS {self.rms_error_pct:.2f} %")
+        lines.append(f"paired in order: {self.in_order}; evaluations {self.nfev}; "
+                     f"regularisation {self.regularisation:g}")
+        lines += [f"note: {n}" for n in self.notes]
+        return "\n".join(lines)
+
+
+def calibrate(system, params, test_hz, *, weights=None, regularisation: float = 1e-3,
+              beam_elements: int = 10, extra_modes: int = 8, rounds: int = 4,
+              max_nfev: int = 200) -> CalibrationResult:
+    """Fit parameter factors so the model's first modes match ``test_hz``.
+
+    Parameters
+    ----------
+    params : sequence of Parameter
+    test_hz : array_like, shape (n,)  [Hz]
+        Measured natural frequencies, ascending, paired in order at the prior.
+    weights : array_like, shape (n,), optional
+    regularisation : float
+        ``lambda`` of the Tikhonov term on ``ln theta``.
+    extra_modes : int
+        Model modes beyond ``n`` considered when tracking (so a mode can leave the band).
+    rounds : int
+        Outer rounds; the MAC reference shapes are refreshed after each.
+    """
+    params = list(params)
+    test = np.asarray(test_hz, dtype=float)
+    n = test.size
+    w = np.ones(n) if weights is None else np.asarray(weights, dtype=float)
+    lo = np.log([p.lower for p in params])
+    hi = np.log([p.upper for p in params])
+    nm = n + extra_modes
+    f0, V0, W0 = _modes(system, nm, beam_elements)
+    if f0.size < n:
+        raise ValueError(f"the prior model has only {f0.size} modes; {n} measured")
+    ref = {"V": V0[:, :n], "W": W0[:, :n], "f": f0[:n]}
+    notes = []
+
+    def pair(f, V, W):
+        M = mac(ref["V"], ref["W"], V, W)                      # (n, nm)
+        df = np.abs(f[None, :] - ref["f"][:, None]) / ref["f"][:, None]
+        rows, cols = linear_sum_assignment(-(M - 0.5 * np.minimum(df, 1.0)))
+        return cols[np.argsort(rows)], M[rows, cols][np.argsort(rows)]
+
+    def residual(x):
+        s = apply(system, params, np.exp(x))
+        f, V, W = _modes(s, nm, beam_elements)
+        idx, _ = pair(f, V, W)
+        r = w * (f[idx] - test) / test
+        return np.concatenate([r, np.sqrt(regularisation) * x])
+
+    x = np.zeros(len(params))
+    nfev = 0
+    for k in range(rounds):
+        sol = least_squares(residual, x, bounds=(lo, hi), method="trf", x_scale=1.0,
+                            diff_step=1e-4, max_nfev=max_nfev)
+        nfev += sol.nfev
+        moved = np.max(np.abs(sol.x - x)) if x.size else 0.0
+        x = sol.x
+        s = apply(system, params, np.exp(x))
+        f, V, W = _modes(s, nm, beam_elements)
+        idx, _ = pair(f, V, W)
+        ref = {"V": V[:, idx], "W": W[:, idx], "f": f[idx]}
+        if moved < 1e-6:
+            break
+    s = apply(system, params, np.exp(x))
+    f, V, W = _modes(s, nm, beam_elements)
+    idx, _ = pair(f, V, W)
+    mac0 = np.array([mac(V0[:, [i]], W0[:, [i]], V[:, [j]], W[:, [j]])[0, 0]
+                     for i, j in enumerate(idx)])
+    in_order = bool(np.array_equal(idx, np.arange(n)))
+    if not in_order:
+        notes.append(f"tracked modes are not the first {n} in order: {idx.tolist()}")
+    cost = float(np.sum(residual(x) ** 2))
+    return CalibrationResult(s, params, np.exp(x), test, f0[:n], f[idx], idx, mac0,
+                             in_order, cost, nfev, regularisation, notes)
+
+
+def load_spec(path):
+    """Read a calibration spec (TOML): ``[calibration]`` and ``[[parameter]]`` tables.
+
+    ::
+
+        [calibration]
+        prior = "ufcmt_prior.toml"     # relative to the spec file
+        regularisation = 1e-3
+        [[parameter]]
+        name = "foundation isolation, vertical"
+        targets = [[44, "k", 2]]       # [element, field, index] (index omitted: all)
+        lower = 0.3
+        upper = 3.0
+        note = "why uncertain; why these bounds"
+    """
+    path = Path(path)
+    try:
+        doc = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as err:
+        raise ModelError(f"TOML syntax error: {err}", source=str(path)) from None
+    cal = doc.get("calibration", {})
+    params = []
+    for i, t in enumerate(doc.get("parameter", [])):
+        where = f"parameter '{t.get('name', i)}'"
+        try:
+            targets = tuple((int(tt[0]), str(tt[1]), int(tt[2]) if len(tt) > 2 else None)
+                            for tt in t["targets"])
+            params.append(Parameter(str(t["name"]), targets, float(t.get("lower", 0.2)),
+                                    float(t.get("upper", 5.0)), str(t.get("note", ""))))
+        except (KeyError, TypeError, ValueError, IndexError) as err:
+            raise ModelError(f"bad parameter entry ({err})", element=where,
+                             source=str(path)) from None
+    prior = cal.get("prior")
+    return {"prior": (path.parent / prior) if prior else None,
+            "regularisation": float(cal.get("regularisation", 1e-3)),
+            "beam_elements": int(cal.get("beam_elements", 10)),
+            "params": params}
