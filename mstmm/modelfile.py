@@ -1,4 +1,4 @@
-"""Read multibody models from TOML files.
+"""Read multibody models from TOML files (and write them back: :func:`dump_model`).
 
 The file format is documented in ``docs/model_format.md``.  In short, a model file has
 one ``[model]`` table and arrays of tables ``[[rigid_body]]``, ``[[beam]]``,
@@ -13,15 +13,19 @@ file, the element id (or point / input / output name) and the field.
 from __future__ import annotations
 
 import difflib
+import itertools
+import re
 import tomllib
 from importlib import resources
 from pathlib import Path
 
-from mstmm.elements import GROUND, RIGID_KINDS, Beam, Hinge, ModelError, RigidBody
-from mstmm.system import INPUT_KINDS, QUANTITIES, Input, NamedPoint, Output, System
+import numpy as np
 
-__all__ = ["load_model", "loads_model", "default_model_path", "examples_dir",
-           "list_examples"]
+from mstmm.elements import GROUND, RIGID_KINDS, Beam, Hinge, ModelError, RigidBody
+from mstmm.system import INPUT_KINDS, QUANTITIES, Input, NamedPoint, Output, System, _unit
+
+__all__ = ["load_model", "loads_model", "dump_model", "dumps_model",
+           "default_model_path", "examples_dir", "list_examples"]
 
 # ----------------------------------------------------------------------------- schema
 # key -> (type, required).  Types are checked by ``_convert``; value ranges, shapes
@@ -380,6 +384,263 @@ def load_model(path) -> System:
     except (OSError, UnicodeDecodeError) as err:
         raise ModelError(f"cannot read model file: {err}", source=source) from err
     return loads_model(text, source=source)
+
+
+# ----------------------------------------------------------------------------- writer
+_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
+_ESCAPES = {'"': '\\"', "\\": "\\\\", "\b": "\\b", "\t": "\\t", "\n": "\\n",
+            "\f": "\\f", "\r": "\\r"}
+
+
+def _toml_str(text) -> str:
+    """``text`` as a TOML basic string (quotes, backslashes, control characters escaped)."""
+    out = []
+    for ch in str(text):
+        if ch in _ESCAPES:
+            out.append(_ESCAPES[ch])
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+            out.append(f"\\u{ord(ch):04X}")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
+
+
+def _toml_key(key) -> str:
+    key = str(key)
+    return key if _BARE_KEY.match(key) else _toml_str(key)
+
+
+def _toml_float(x) -> str:
+    """Shortest text that reads back as the same float (``inf``, ``-inf``, ``nan`` too)."""
+    return repr(float(x))  # Python's repr of inf/-inf/nan is also valid TOML
+
+
+def _toml_vec(v) -> str:
+    return "[" + ", ".join(_toml_float(x) for x in v) + "]"
+
+
+def _toml_matrix(M) -> str:
+    """A 3x3 matrix as the list of its rows."""
+    return "[" + ", ".join(_toml_vec(row) for row in M) + "]"
+
+
+def _direction_preimage(d) -> list:
+    """A vector that the loader normalises to exactly ``d`` (bit for bit).
+
+    ``Input`` / ``Output`` store ``v / |v|``; normalising an already normalised vector
+    again may change its last bits, so search for a (scaled, nudged) vector whose
+    normalisation is ``d`` itself.  Falls back to ``d`` (exact to ~1 ulp).
+    """
+    d = np.asarray(d, dtype=float)
+
+    def exact(c):
+        return np.array_equal(_unit(c, None, "direction"), d)
+
+    if exact(d):
+        return d.tolist()
+    nudges = [(0, 0, 0)] + [n for n in itertools.product((0, 1, -1), repeat=3)
+                            if any(n)]
+    for k in range(1, 1025):
+        c = d * (1.0 + k / 4096.0)
+        for nudge in nudges:
+            cand = np.array([np.nextafter(x, np.inf * s) if s else x
+                             for x, s in zip(c, nudge)])
+            if exact(cand):
+                return cand.tolist()
+    return d.tolist()
+
+
+def _lines_rigid(el: RigidBody) -> list:
+    lines = [f"id = {int(el.id)}"]
+    if el.name:
+        lines.append(f"name = {_toml_str(el.name)}")
+    if el.kind != "rigid":
+        lines.append(f"kind = {_toml_str(el.kind)}")
+    if el.kind != "flake":
+        lines.append(f"mass = {_toml_float(el.mass)}")
+    lines.append(f"cm = {_toml_vec(el.cm)}")
+    J = np.asarray(el.inertia, dtype=float)
+    off_diagonal = J[~np.eye(3, dtype=bool)]
+    if el.kind == "rigid" or np.any(J != 0):
+        if np.any(off_diagonal != 0):
+            lines.append(f"inertia = {_toml_matrix(J)}")
+        else:
+            lines.append(f"inertia = {_toml_vec(np.diag(J))}")
+    if el.note:
+        lines.append(f"note = {_toml_str(el.note)}")
+    return lines
+
+
+def _lines_beam(el: Beam) -> list:
+    lines = [f"id = {int(el.id)}"]
+    if el.name:
+        lines.append(f"name = {_toml_str(el.name)}")
+    lines += [f"start = {_toml_vec(el.start)}", f"end = {_toml_vec(el.end)}"]
+    for key in ("E", "G", "rho", "A", "Iy", "Iz", "J"):
+        lines.append(f"{key} = {_toml_float(getattr(el, key))}")
+    if not float(el.Ip) == float(el.Iy + el.Iz):
+        lines.append(f"Ip = {_toml_float(el.Ip)}")
+    if el.y_axis is not None:
+        lines.append(f"y_axis = {_toml_vec(el.y_axis)}")
+    # the frame is derived from the axis (and y_axis) unless it was given: write it
+    # only where the derived one would differ (in any bit)
+    try:
+        derived = Beam(id=el.id, start=el.start, end=el.end, E=el.E, G=el.G, rho=el.rho,
+                       A=el.A, Iy=el.Iy, Iz=el.Iz, J=el.J, Ip=el.Ip,
+                       y_axis=el.y_axis).frame
+    except ModelError:  # e.g. a y_axis along the beam, overridden by the given frame
+        derived = None
+    if derived is None or not np.array_equal(derived, el.frame):
+        lines.append(f"frame = {_toml_matrix(el.frame)}")
+    if el.note:
+        lines.append(f"note = {_toml_str(el.note)}")
+    return lines
+
+
+def _lines_hinge(el: Hinge) -> list:
+    ends = ", ".join(_toml_str(GROUND) if e == GROUND else str(int(e)) for e in el.between)
+    lines = [f"id = {int(el.id)}"]
+    if el.name:
+        lines.append(f"name = {_toml_str(el.name)}")
+    lines += [f"between = [{ends}]", f"at = {_toml_vec(el.at)}",
+              f"k = {_toml_vec(el.k)}", f"kr = {_toml_vec(el.kr)}"]
+    for key in ("c", "cr"):
+        if np.any(np.asarray(getattr(el, key)) != 0):
+            lines.append(f"{key} = {_toml_vec(getattr(el, key))}")
+    if not np.array_equal(el.frame, np.eye(3)):
+        lines.append(f"frame = {_toml_matrix(el.frame)}")
+    if el.note:
+        lines.append(f"note = {_toml_str(el.note)}")
+    return lines
+
+
+def _lines_point(p: NamedPoint) -> list:
+    lines = [f"name = {_toml_str(p.name)}", f"body = {int(p.body)}",
+             f"at = {_toml_vec(p.at)}"]
+    if p.note:
+        lines.append(f"note = {_toml_str(p.note)}")
+    return lines
+
+
+def _lines_input(i: Input) -> list:
+    lines = [f"name = {_toml_str(i.name)}", f"kind = {_toml_str(i.kind)}"]
+    if i.point is not None:
+        lines.append(f"point = {_toml_str(i.point)}")
+    lines.append(f"direction = {_toml_vec(_direction_preimage(i.direction))}")
+    return lines
+
+
+def _lines_output(o: Output) -> list:
+    lines = [f"name = {_toml_str(o.name)}", f"point = {_toml_str(o.point)}"]
+    if o.relative_to is not None:
+        lines.append(f"relative_to = {_toml_str(o.relative_to)}")
+    lines += [f"quantity = {_toml_str(o.quantity)}",
+              f"direction = {_toml_vec(_direction_preimage(o.direction))}"]
+    return lines
+
+
+def _lines_mode(m: dict) -> list:
+    lines = [f"n = {int(m['n'])}", f"frequency_hz = {_toml_float(m['frequency_hz'])}"]
+    if m.get("paper_mstmm_hz") is not None:
+        lines.append(f"paper_mstmm_hz = {_toml_float(m['paper_mstmm_hz'])}")
+    for key in ("description", "source", "note"):
+        if m.get(key):
+            lines.append(f"{key} = {_toml_str(m[key])}")
+    return lines
+
+
+def _comment(text: str) -> list:
+    out = []
+    for line in str(text).splitlines():
+        line = "".join(ch if ch == "\t" or (ord(ch) >= 0x20 and ord(ch) != 0x7F)
+                       else f"\\u{ord(ch):04X}" for ch in line)
+        out.append(f"# {line}".rstrip())
+    return out
+
+
+def dumps_model(system: System, header: str = "") -> str:
+    """Write a :class:`~mstmm.system.System` as TOML text in the format of
+    ``docs/model_format.md``.
+
+    ``loads_model(dumps_model(s))`` reproduces ``s`` exactly: every element with all
+    its fields (floats bit for bit, ``inf`` as TOML ``inf``), the points (with notes),
+    inputs, outputs, the model fields, the ``[model.references]`` strings and the
+    ``[[reference_mode]]`` list.  Not kept: ``System.source``, and notes of inputs and
+    outputs (the loader does not store them).
+
+    The loader reads all rigid bodies, then all beams, then all hinges, so the elements
+    are written in that order (keeping their relative order); a system whose element
+    list interleaves the kinds comes back in that kind order.  Fields equal to what the
+    loader would derive anyway are left out (``Ip = Iy + Iz``, a beam frame that follows
+    from the axis and ``y_axis``, an identity hinge frame, zero hinge dampings, zero
+    inertia of lumped masses).
+
+    Parameters
+    ----------
+    system : System
+    header : str
+        Text written first, each line as a ``# `` comment.
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    ModelError
+        If ``system.references`` holds a non-string entry other than ``"modes"``.
+    """
+    blocks = []
+    head = _comment(header) if header else []
+
+    model = [f"name = {_toml_str(system.name)}"]
+    if system.description:
+        model.append(f"description = {_toml_str(system.description)}")
+    model.append(f"modal_damping = {_toml_float(system.modal_damping)}")
+    model.append(f"stiffness_proportional = {_toml_float(system.stiffness_proportional)}")
+    if system.root is not None:
+        model.append(f"root = {int(system.root)}")
+    if system.cuts:
+        model.append("cuts = [" + ", ".join(_toml_str(c) for c in system.cuts) + "]")
+    blocks.append(["[model]"] + model)
+
+    references = dict(system.references or {})
+    modes = references.pop("modes", []) or []
+    for key, value in references.items():
+        if not isinstance(value, str):
+            raise ModelError(f"must be a string to be written, got {_show(value)}",
+                             field=f"references.{key}")
+    if references:
+        blocks.append(["[model.references]"]
+                      + [f"{_toml_key(k)} = {_toml_str(v)}" for k, v in references.items()])
+
+    for cls, title, lines in ((RigidBody, "rigid_body", _lines_rigid),
+                              (Beam, "beam", _lines_beam), (Hinge, "hinge", _lines_hinge)):
+        for el in system.elements:
+            if isinstance(el, cls):
+                blocks.append([f"[[{title}]]"] + lines(el))
+    for title, items, lines in (("point", system.points, _lines_point),
+                                ("input", system.inputs, _lines_input),
+                                ("output", system.outputs, _lines_output),
+                                ("reference_mode", modes, _lines_mode)):
+        for item in items:
+            blocks.append([f"[[{title}]]"] + lines(item))
+
+    text = "\n\n".join("\n".join(b) for b in blocks) + "\n"
+    return ("\n".join(head) + "\n\n" + text) if head else text
+
+
+def dump_model(system: System, path, header: str = "") -> Path:
+    """Write ``system`` to the model file ``path`` (UTF-8); see :func:`dumps_model`.
+
+    Returns
+    -------
+    pathlib.Path
+        The path written.
+    """
+    path = Path(path)
+    path.write_text(dumps_model(system, header=header), encoding="utf-8")
+    return path
 
 
 def _package_path(*parts) -> Path:
