@@ -75,10 +75,59 @@ def _print_modes(doc):
 def _cmd_modes(args):
     system = _load(args.model)
     doc = modes_report(system, args.fmax, args.fmin)
+    if args.plot:
+        doc["plots"] = plot_modes(system, args.plot, args.out, args.fmax)
+    if args.topology:
+        from mstmm.plotting import plot_topology
+        doc["topology_png"] = str(plot_topology(system, f"{args.out}/topology.png"))
     if args.json:
         print(json.dumps(doc))
     else:
         _print_modes(doc)
+    return 0
+
+
+def plot_modes(system, numbers, out_dir, fmax_hz) -> list:
+    """Draw modes ``numbers`` (1-based) as deformed wireframes; returns the PNG paths."""
+    from mstmm.classify import classify
+    from mstmm.eigen import natural_frequencies
+    from mstmm.modes import mode_shapes
+    from mstmm.plotting import plot_mode
+    shapes = mode_shapes(natural_frequencies(system, fmax_hz))
+    paths = []
+    for n in numbers:
+        if not 1 <= n <= len(shapes):
+            raise ValueError(f"mode {n} not in 1..{len(shapes)} below {fmax_hz} Hz")
+        sh = shapes[n - 1]
+        title = f"{system.name} mode {n}: {sh.frequency_hz:.2f} Hz\n{classify(sh).description}"
+        paths.append(str(plot_mode(sh, f"{out_dir}/mode_{n:02d}.png", title=title)))
+        log.info("wrote %s", paths[-1])
+    return paths
+
+
+def _cmd_calibrate(args):
+    from mstmm.calibrate import calibrate, load_spec, write_calibrated
+    from mstmm.modelfile import load_model, package_file
+    spec_path = args.spec or package_file("ufcmt_calibration.toml")
+    spec = load_spec(spec_path)
+    prior_path = args.prior or spec["prior"]
+    prior = load_model(prior_path)
+    test = [r["frequency_hz"] for r in prior.references.get("modes", [])]
+    if not test:
+        raise ValueError(f"{prior_path}: no [[reference_mode]] entries to calibrate against")
+    res = calibrate(prior, spec["params"], test, regularisation=spec["regularisation"],
+                    beam_elements=spec["beam_elements"])
+    out = write_calibrated(res, args.output, prior_path=prior_path, spec_path=spec_path)
+    if args.json:
+        print(json.dumps({
+            "output": str(out), "in_order": res.in_order, "max_error_pct": res.max_error_pct,
+            "rms_error_pct": res.rms_error_pct,
+            "parameters": [{"name": p.name, "factor": float(t), "lower": p.lower,
+                            "upper": p.upper} for p, t in zip(res.params, res.theta)],
+            "frequencies_hz": res.frequencies_hz.tolist(), "test_hz": res.test_hz.tolist()}))
+    else:
+        print(res.report())
+        print(f"wrote {out}")
     return 0
 
 
@@ -114,8 +163,20 @@ def main(argv=None) -> int:
     p.add_argument("--model", help="model TOML file (default: the bundled UFCMT)")
     p.add_argument("--fmax", type=float, default=1200.0, help="upper band edge [Hz]")
     p.add_argument("--fmin", type=float, default=0.0, help="lower band edge [Hz]")
+    p.add_argument("--plot", type=int, nargs="+", metavar="N",
+                   help="draw these modes as deformed 3D wireframes (PNG)")
+    p.add_argument("--topology", action="store_true", help="draw the topology figure (PNG)")
+    p.add_argument("--out", default="out", help="directory for pictures (default: out)")
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.set_defaults(func=_cmd_modes)
+
+    p = sub.add_parser("calibrate", help="fit uncertain parameters to the modal test")
+    p.add_argument("--prior", help="prior model (default: the spec's)")
+    p.add_argument("--spec", help="calibration spec TOML (default: the bundled one)")
+    p.add_argument("-o", "--output", default="out/ufcmt_calibrated.toml",
+                   help="calibrated model file to write")
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.set_defaults(func=_cmd_calibrate)
 
     p = sub.add_parser("frf", help="frequency response between an input and an output")
     p.add_argument("--model", help="model TOML file (default: the bundled UFCMT)")

@@ -36,7 +36,6 @@ import scipy.linalg as sla
 from mstmm.elements import GROUND, Beam, Hinge, RigidBody, skew
 
 #: Frequencies below this fraction of the largest one are reported as exactly 0.
-ZERO_FREQ_RTOL = 1e-6
 #: Inertia eigenvalues below this fraction of the largest are massless directions.
 _MASSLESS_RTOL = 1e-12
 #: Singular values of the massive projection below this are massless directions.
@@ -378,8 +377,9 @@ class GlobalModel:
         Returns
         -------
         freq_hz : ndarray, shape (n,)  [Hz]
-            Ascending; values below ``ZERO_FREQ_RTOL`` times the largest (rigid-body
-            modes, round-off) are exactly 0.
+            Ascending; the 6 rigid-body modes of an ungrounded system are exactly 0
+            (a grounded system has none: no relative threshold, which would wrongly
+            zero low modes when stiff beam elements make the spectrum very wide).
         modes : ndarray, shape (n_full, n)
             Mode shapes on the full DOFs, ``phi_q^T M phi_q = I`` for the reduced
             modes ``phi_q = full_to_reduced @ modes``.
@@ -393,8 +393,11 @@ class GlobalModel:
                 lam, V = sla.eigh(self.K * d[:, None] * d[None, :],
                                   self.M * d[:, None] * d[None, :])
                 f = np.sqrt(np.clip(lam, 0.0, None)) / (2.0 * np.pi)
-                if f[-1] > 0:
-                    f[f < ZERO_FREQ_RTOL * f[-1]] = 0.0
+                grounded = any(h.grounded for h in self.system.hinges)
+                if not grounded:
+                    # an ungrounded system has exactly 6 rigid-body modes (mechanisms are
+                    # rejected at assembly); their computed values are round-off
+                    f[:min(6, f.size)] = 0.0
                 self._eig = (f, d[:, None] * V)
         f, phi = self._eig
         return f.copy(), self.reduced_to_full @ phi

@@ -647,6 +647,11 @@ def _package_path(*parts) -> Path:
     return Path(str(resources.files("mstmm").joinpath(*parts)))
 
 
+def package_file(name: str) -> Path:
+    """Path of a file bundled in ``mstmm/models/``."""
+    return _package_path("models", name)
+
+
 def default_model_path() -> Path:
     """Path of the bundled UFCMT model ``mstmm/models/ufcmt.toml`` (may not exist)."""
     return _package_path("models", "ufcmt.toml")
