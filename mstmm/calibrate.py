@@ -31,6 +31,8 @@ from pathlib import Path
 from typing import Optional
 
 import numpy as np
+
+from mstmm._blas import single_threaded
 from scipy.optimize import least_squares, linear_sum_assignment
 
 from mstmm.elements import Beam, Hinge, ModelError, RigidBody
@@ -171,9 +173,11 @@ class CalibrationResult:
         return "\n".join(lines)
 
 
+@single_threaded
 def calibrate(system, params, test_hz, *, weights=None, regularisation: float = 1e-3,
               beam_elements: int = 10, extra_modes: int = 8, rounds: int = 4,
-              max_nfev: int = 200) -> CalibrationResult:
+              max_nfev: int = 200, clear_above_hz: Optional[float] = None,
+              clear_weight: float = 1.0) -> CalibrationResult:
     """Fit parameter factors so the model's first modes match ``test_hz``.
 
     Parameters
@@ -188,11 +192,16 @@ def calibrate(system, params, test_hz, *, weights=None, regularisation: float = 
         Model modes beyond ``n`` considered when tracking (so a mode can leave the band).
     rounds : int
         Outer rounds; the MAC reference shapes are refreshed after each.
+    clear_above_hz : float, optional
+        Every model mode that is not paired must lie above this frequency (default:
+        3 % above the highest measured one): a one-sided penalty keeps unmeasured modes
+        out of the band, so the paired modes stay the first ``n`` in order.
     """
     params = list(params)
     test = np.asarray(test_hz, dtype=float)
     n = test.size
     w = np.ones(n) if weights is None else np.asarray(weights, dtype=float)
+    f_clear = clear_above_hz if clear_above_hz is not None else 1.03 * test.max()
     lo = np.log([p.lower for p in params])
     hi = np.log([p.upper for p in params])
     nm = n + extra_modes
@@ -213,7 +222,10 @@ def calibrate(system, params, test_hz, *, weights=None, regularisation: float = 
         f, V, W = _modes(s, nm, beam_elements)
         idx, _ = pair(f, V, W)
         r = w * (f[idx] - test) / test
-        return np.concatenate([r, np.sqrt(regularisation) * x])
+        others = np.setdiff1d(np.arange(f.size), idx)
+        clear = clear_weight * np.maximum(0.0, (f_clear - f[others]) / f_clear)
+        clear = np.concatenate([clear, np.zeros(max(0, nm - n - clear.size))])
+        return np.concatenate([r, clear, np.sqrt(regularisation) * x])
 
     x = np.zeros(len(params))
     nfev = 0

@@ -26,6 +26,9 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
+
+from mstmm._blas import single_threaded
+import scipy.linalg
 from scipy.optimize import brentq, minimize_scalar
 
 from mstmm.assembly import Assembler
@@ -113,7 +116,7 @@ class RootFinder:
         S = self.asm.scaled_matrix(np.array([w]))[0]
         self.evaluations += 1
         sign, _ = np.linalg.slogdet(S)
-        return sign, np.linalg.svd(S, compute_uv=False)
+        return sign, scipy.linalg.svd(S, compute_uv=False, check_finite=False)
 
     def signed_sigma(self, w) -> float:
         sign, s = self._svals(w)
@@ -224,6 +227,7 @@ def _merge(roots, rel=1e-7):
     return out
 
 
+@single_threaded
 def natural_frequencies(system, fmax_hz: float, fmin_hz: float = 0.0, *,
                         grid_points: Optional[int] = None, verify: bool = True,
                         rtol: float = 1e-12, beam_elements: int = 24) -> ModalResult:

@@ -23,6 +23,9 @@ from functools import cached_property
 
 import numpy as np
 
+from mstmm._blas import single_threaded
+import scipy.linalg
+
 from mstmm.assembly import Assembler
 from mstmm.elements import Beam, Hinge, RigidBody, skew
 from mstmm.transfer import beam_frame, beam_states_along, hinge_matrix
@@ -232,6 +235,7 @@ def inner_stiffness(a: ModeShape, b: ModeShape) -> float:
     return float(sum(sa[k] @ sb[k] for k in sa))
 
 
+@single_threaded
 def shapes_at(system, omega: float, multiplicity: int = 1, asm: Assembler = None) -> list:
     """Mode shape(s) at a natural frequency ``omega`` [rad/s], unit modal mass.
 
@@ -240,7 +244,7 @@ def shapes_at(system, omega: float, multiplicity: int = 1, asm: Assembler = None
     """
     asm = asm or Assembler(system)
     S = asm.scaled_matrix(np.array([omega]))[0]
-    _, _, Vh = np.linalg.svd(S)
+    _, _, Vh = scipy.linalg.svd(S, check_finite=False)
     cs = asm.column_scales()
     Zs = (Vh[-multiplicity:].T * cs[:, None])          # (n, m)
     ev = asm.evaluate(np.array([omega]), keep=True)
@@ -268,6 +272,7 @@ def shapes_at(system, omega: float, multiplicity: int = 1, asm: Assembler = None
     return shapes
 
 
+@single_threaded
 def mode_shapes(result) -> list:
     """All mode shapes of a :class:`~mstmm.eigen.ModalResult`, in order of frequency."""
     asm = Assembler(result.system)

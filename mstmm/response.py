@@ -21,6 +21,8 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from mstmm._blas import single_threaded
+
 from mstmm.assembly import Assembler, input_load
 from mstmm.elements import Beam, RigidBody, skew
 from mstmm.modes import _gauss, mode_shapes
@@ -124,6 +126,7 @@ def _relative_displacement(system, outs, motion):
     return np.stack(cols, axis=1)                # (nf, n_out, n_in)
 
 
+@single_threaded
 def frf_direct(system, frequency_hz, inputs=None, outputs=None, *,
                chunk: int = 128) -> FRFResult:
     """FRF from the inhomogeneous transfer equation (route (a)).
@@ -212,6 +215,7 @@ def _translation_coords(system, d, quad_omega):
     return out
 
 
+@single_threaded
 def modal_basis(system, inputs=None, outputs=None, *, fmax_hz: Optional[float] = None,
                 n_modes: Optional[int] = None, residual: bool = True, modal=None,
                 shapes=None) -> ModalBasis:

@@ -1,0 +1,22 @@
+"""Run small dense linear algebra on one BLAS thread.
+
+The matrices here are small (tens to a few hundred rows) and numerous; multi-threaded
+OpenBLAS only adds synchronisation, and on a loaded machine its spinning threads made a
+114 x 114 SVD take 0.35 s instead of 1 ms (measured).  Every public solver entry point is
+wrapped with :func:`single_threaded`.
+"""
+
+from __future__ import annotations
+
+import functools
+
+from threadpoolctl import threadpool_limits
+
+
+def single_threaded(func):
+    """Decorator: run ``func`` with BLAS limited to one thread."""
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        with threadpool_limits(limits=1, user_api="blas"):
+            return func(*args, **kwargs)
+    return wrapper
