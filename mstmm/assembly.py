@@ -63,7 +63,9 @@ class Evaluation:
     rows : ndarray, shape (n_freq, n, n + n_loads)
         ``[U_bar | u]`` so that ``U_bar z + u = 0`` (no loads: ``u`` has no columns).
     inputs : dict element id -> list of ndarray, shape (n_freq, 12, n + n_loads)
-        State vectors at the input ends of kept elements, as maps of ``[z; 1]``.
+        State vectors at the input ends of kept elements, as maps of ``[z; 1]``; for a
+        beam split into segments, followed by the state at the start of every further
+        segment.
     """
 
     rows: np.ndarray
@@ -82,10 +84,26 @@ class Evaluation:
 class Assembler:
     """Builds the reduced overall transfer matrix of a :class:`~mstmm.system.System`."""
 
-    def __init__(self, system):
+    def __init__(self, system, segments: Optional[dict] = None):
+        """``segments``: beam id -> number of segments (see :func:`beam_segments_for`).
+
+        A beam split into ``k`` segments gets ``k - 1`` interior state vectors as extra
+        unknowns, each with the 12 equations "segment output = interior state"; the
+        transfer matrices of the pieces are never multiplied together, so their
+        ``cosh(beta L)`` growth (which limits the precision of ``det`` at high
+        frequency) stays that of one segment.
+        """
         self.system = system
         self.topo = system.topology
-        self.n = self.topo.n_unknowns
+        self.segments = {eid: int(k) for eid, k in (segments or {}).items() if int(k) > 1}
+        self._split_offset = {}
+        extra = 0
+        for el in system.elements:
+            if el.id in self.segments:
+                self._split_offset[el.id] = self.topo.n_unknowns + extra
+                extra += 12 * (self.segments[el.id] - 1)
+        self.n_extra = extra
+        self.n = self.topo.n_unknowns + extra
         self._leaf = {}
         for b_index, b in enumerate(self.topo.boundaries):
             E = np.zeros((12, self.n))
@@ -120,6 +138,7 @@ class Assembler:
         s = np.empty(self.n)
         for b in self.topo.boundaries:
             s[b.offset:b.offset + b.size] = comp[list(b.unknown)]
+        s[self.topo.n_unknowns:] = np.tile(comp, self.n_extra // 12)
         return s * self._eq_cols
 
     def row_scales(self) -> np.ndarray:
@@ -127,7 +146,8 @@ class Assembler:
         equation (position, rotation)."""
         comp = self._scales()
         n_geo = (self.topo.n_rows - 12) // 6
-        return np.concatenate([comp] + [comp[:6]] * n_geo) / self._eq_rows
+        return np.concatenate([comp] + [comp[:6]] * n_geo + [comp] * (self.n_extra // 12)) \
+            / self._eq_rows
 
     def equilibrate(self, omega_samples, iterations: int = 12) -> None:
         """Fix constant diagonal scalings that balance ``U_bar`` over a band.
@@ -181,6 +201,7 @@ class Assembler:
         outputs = {}
         kept = {}
         geo_rows = []
+        split_rows = []
         for eid in topo.order:
             oe = topo.elements[eid]
             el = sysm.by_id[eid]
@@ -196,16 +217,26 @@ class Assembler:
                 U = hinge_matrix(el, omega, damped=damped, beta=beta)
                 T_out = U @ T_in[0]
             elif isinstance(el, Beam):
+                k_seg = self.segments.get(eid, 1)
                 dist = [ld.beam.get(eid, np.zeros(3)) for ld in loads]
-                if any(np.any(f) for f in dist):
-                    U, u = beam_matrix(el, omega, reversed_=oe.beam_reversed, damped=damped,
-                                       beta=beta, loads=np.array(dist))
-                    T_out = U @ T_in[0]
-                    T_out[:, :, self.n:] += u
-                else:
-                    U = beam_matrix(el, omega, reversed_=oe.beam_reversed, damped=damped,
-                                    beta=beta)
-                    T_out = U @ T_in[0]
+                U, u = beam_matrix(el, omega, reversed_=oe.beam_reversed, damped=damped,
+                                   beta=beta, s=el.length / k_seg, loads=np.array(dist)
+                                   if any(np.any(f) for f in dist) else np.zeros((0, 3)))
+                T = T_in[0]
+                for j in range(k_seg):
+                    T_next = U @ T
+                    if u.shape[2]:
+                        T_next[:, :, self.n:] += u
+                    if j == k_seg - 1:
+                        T_out = T_next
+                        break
+                    E = np.zeros((12, ncol))
+                    c0 = self._split_offset[eid] + 12 * j
+                    E[:, c0:c0 + 12] = np.eye(12)
+                    split_rows.append(T_next - E)        # segment output = interior state
+                    T = np.broadcast_to(E, (nf, 12, ncol))
+                    if eid in kept:                      # interior states, for shapes
+                        kept[eid] = kept[eid] + [T]
             else:
                 at = [ie.at for ie in oe.inputs]
                 Us, Hs = rigid_matrices(el, at, oe.out_at, omega)
@@ -224,11 +255,13 @@ class Assembler:
         T_root = outputs.pop(topo.root)
         E_root = np.zeros((12, ncol))
         E_root[:, :self.n] = self._leaf[0]
-        rows = np.concatenate([T_root - E_root] + geo_rows, axis=1) if geo_rows else \
-            (T_root - E_root)
+        blocks = [T_root - E_root] + geo_rows + split_rows
+        rows = np.concatenate(blocks, axis=1) if len(blocks) > 1 else blocks[0]
         if rows.dtype != dtype:
             rows = rows.astype(dtype)
         return Evaluation(rows, kept, self.n)
+
+
 
     def matrix(self, omega, damped=False) -> np.ndarray:
         """Reduced overall transfer matrix ``U_bar(omega)``, shape (n_freq, n, n)."""
@@ -249,3 +282,14 @@ class Assembler:
         for i in range(0, omega.size, chunk):
             out[i:i + chunk] = self.matrix(omega[i:i + chunk]) * cs / rs
         return out
+
+
+def beam_segments_for(system, omega_max: float, max_beta_l: float = 4.0) -> dict:
+    """Segments per beam so that every segment's bending ``beta L <= max_beta_l`` at
+    ``omega_max`` [rad/s] (``beta^4 = omega^2 rho A / (E I_min)``)."""
+    out = {}
+    for b in system.bodies:
+        if isinstance(b, Beam) and b.rho > 0:
+            beta = (omega_max ** 2 * b.rho * b.A / (b.E * min(b.Iy, b.Iz))) ** 0.25
+            out[b.id] = max(1, int(np.ceil(beta * b.length / max_beta_l)))
+    return out

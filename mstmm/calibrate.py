@@ -8,10 +8,12 @@ z stiffness of hinges 38 and 40"), prior 1, bounded to keep them physical.  The 
 (Tikhonov regularisation toward the prior), minimised in ``ln theta`` with
 ``scipy.optimize.least_squares`` (trust-region reflective, bounds).
 
-Mode pairing cannot swap modes: at the prior the first ``n`` model modes are paired in
-order with the ``n`` measured ones; afterwards every evaluation pairs by mode-shape
-identity, tracking each paired mode by its mass-weighted MAC against the shapes of the
-previous accepted iterate (Hungarian assignment on MAC and frequency proximity).  The
+Mode pairing cannot swap modes: the first ``n`` model modes are paired in order with the
+``n`` measured ones (a one-sided penalty keeps every other mode above the band); after
+each round of least squares the shapes are tracked by mass-weighted MAC against the
+previous round's (Hungarian assignment on MAC and frequency proximity) and a round
+whose modes changed places is rejected.  The MAC of every final mode with its prior
+shape is reported.  The
 inner eigen solver is the global formulation (:mod:`mstmm.global_form`, beams as finite
 elements), which gives shapes for the MAC; the transfer-matrix frequencies of the result
 are computed afterwards and reported next to them.
@@ -39,7 +41,6 @@ from mstmm.elements import Beam, Hinge, ModelError, RigidBody
 from mstmm.global_form import GlobalModel
 
 VECTOR_FIELDS = ("k", "kr", "c", "cr")
-SCALAR_FIELDS = ("mass", "E", "G")
 
 
 @dataclass(frozen=True)
@@ -48,7 +49,9 @@ class Parameter:
 
     targets : tuple of (element id, field, index or None)
         ``field`` in ``k kr c cr`` (hinge, ``index`` 0-2 in the hinge frame), ``mass``
-        (rigid body: scales mass and inertia together, i.e. density), ``E`` (beam:
+        (rigid body: scales mass and inertia together, i.e. density), ``arm_inertia``
+        (rigid body: mass moved out along axis ``index``; the first perpendicular moment
+        is scaled and the same increment added to the other), ``E`` (beam:
         scales E and G, the material stiffness).
     lower, upper : float
         Bounds of the factor.
@@ -78,6 +81,15 @@ def _scaled(el, fld, idx, factor):
     if isinstance(el, RigidBody) and fld == "mass":
         return dataclasses.replace(el, mass=el.mass * factor,
                                    inertia=np.asarray(el.inertia) * factor)
+    if isinstance(el, RigidBody) and fld == "arm_inertia" and idx is not None:
+        # mass moved out along axis `idx` (e.g. holder arms along x): point masses on
+        # that axis add the same increment to the two perpendicular moments
+        J = np.array(el.inertia, dtype=float)
+        a, b = [i for i in range(3) if i != idx]
+        dJ = (factor - 1.0) * J[a, a]
+        J[a, a] += dJ
+        J[b, b] += dJ
+        return dataclasses.replace(el, inertia=J)
     if isinstance(el, Beam) and fld == "E":
         return dataclasses.replace(el, E=el.E * factor, G=el.G * factor)
     raise ModelError(f"cannot scale field {fld!r} of a {type(el).__name__}", element=el.id,
@@ -96,7 +108,7 @@ def apply(system, params, theta):
 def _modes(system, n, beam_elements):
     gm = GlobalModel(system, beam_elements=beam_elements)
     f, V = gm.eig()
-    keep = f > 1e-6 * max(f.max(), 1.0)
+    keep = f > 0.0          # rigid-body modes of an ungrounded model are exactly 0
     f, V = f[keep], V[:, keep]
     m = min(V.shape[1], n)
     W = gm.M_full @ V[:, :m]
@@ -211,44 +223,57 @@ def calibrate(system, params, test_hz, *, weights=None, regularisation: float = 
     ref = {"V": V0[:, :n], "W": W0[:, :n], "f": f0[:n]}
     notes = []
 
-    def pair(f, V, W):
+    def track(f, V, W):
+        """Hungarian assignment of the reference shapes to the current modes by MAC
+        (with frequency proximity as a tie-break)."""
         M = mac(ref["V"], ref["W"], V, W)                      # (n, nm)
         df = np.abs(f[None, :] - ref["f"][:, None]) / ref["f"][:, None]
         rows, cols = linear_sum_assignment(-(M - 0.5 * np.minimum(df, 1.0)))
-        return cols[np.argsort(rows)], M[rows, cols][np.argsort(rows)]
+        order = np.argsort(rows)
+        return cols[order], M[rows, cols][order]
 
     def residual(x):
+        # inside a round the pairing is by order (the sorted frequencies are continuous
+        # functions of the parameters, so the Jacobian is well defined even where modes
+        # are nearly degenerate); MAC tracking between rounds checks that no mode swapped
         s = apply(system, params, np.exp(x))
         f, V, W = _modes(s, nm, beam_elements)
-        idx, _ = pair(f, V, W)
-        r = w * (f[idx] - test) / test
-        others = np.setdiff1d(np.arange(f.size), idx)
-        clear = clear_weight * np.maximum(0.0, (f_clear - f[others]) / f_clear)
+        r = w * (f[:n] - test) / test
+        clear = clear_weight * np.maximum(0.0, (f_clear - f[n:]) / f_clear)
         clear = np.concatenate([clear, np.zeros(max(0, nm - n - clear.size))])
         return np.concatenate([r, clear, np.sqrt(regularisation) * x])
 
-    x = np.zeros(len(params))
+    # start strictly inside the bounds: at a bound the finite-difference step is cut to
+    # ~1e-10 and the Jacobian becomes round-off (seen: entries ~1e8)
+    x = np.clip(np.zeros(len(params)), lo + 0.02, hi - 0.02)
     nfev = 0
     for k in range(rounds):
         sol = least_squares(residual, x, bounds=(lo, hi), method="trf", x_scale=1.0,
-                            diff_step=1e-4, max_nfev=max_nfev)
+                            diff_step=1e-3, max_nfev=max_nfev)
         nfev += sol.nfev
         moved = np.max(np.abs(sol.x - x)) if x.size else 0.0
-        x = sol.x
-        s = apply(system, params, np.exp(x))
+        s = apply(system, params, np.exp(sol.x))
         f, V, W = _modes(s, nm, beam_elements)
-        idx, _ = pair(f, V, W)
-        ref = {"V": V[:, idx], "W": W[:, idx], "f": f[idx]}
+        idx, macs = track(f, V, W)
+        if not np.array_equal(idx, np.arange(n)):
+            notes.append(f"round {k + 1}: MAC tracking found modes out of order "
+                         f"({[(i + 1, j + 1) for i, j in enumerate(idx) if i != j]}); "
+                         "step rejected")
+            break
+        x = sol.x
+        ref = {"V": V[:, :n], "W": W[:, :n], "f": f[:n]}
         if moved < 1e-6:
             break
     s = apply(system, params, np.exp(x))
     f, V, W = _modes(s, nm, beam_elements)
-    idx, _ = pair(f, V, W)
-    mac0 = np.array([mac(V0[:, [i]], W0[:, [i]], V[:, [j]], W[:, [j]])[0, 0]
-                     for i, j in enumerate(idx)])
-    in_order = bool(np.array_equal(idx, np.arange(n)))
-    if not in_order:
-        notes.append(f"tracked modes are not the first {n} in order: {idx.tolist()}")
+    idx = np.arange(n)
+    mac0 = np.array([mac(V0[:, [i]], W0[:, [i]], V[:, [i]], W[:, [i]])[0, 0]
+                     for i in range(n)])
+    in_order = bool(f.size > n and f[n] > f[n - 1] and np.all(np.diff(f[:n]) >= 0))
+    for i, m in enumerate(mac0):
+        if m < 0.5:
+            notes.append(f"mode {i + 1} changed shape during the fit (MAC {m:.2f} with "
+                         "its prior shape)")
     cost = float(np.sum(residual(x) ** 2))
     return CalibrationResult(s, params, np.exp(x), test, f0[:n], f[idx], idx, mac0,
                              in_order, cost, nfev, regularisation, notes)

@@ -31,7 +31,7 @@ from mstmm._blas import single_threaded
 import scipy.linalg
 from scipy.optimize import brentq, minimize_scalar
 
-from mstmm.assembly import Assembler
+from mstmm.assembly import Assembler, beam_segments_for
 
 TWO_PI = 2.0 * np.pi
 
@@ -110,9 +110,52 @@ class RootFinder:
         self.asm = Assembler(system)
         self.rtol = rtol
         self.evaluations = 0
+        self._edges = None
+        self._eq = {}
+        self._seg = None
+
+    # band-wise scaling -------------------------------------------------------------
+    def set_band(self, wmin, wmax, ratio: float = 2.0):
+        """Split [wmin, wmax] into segments of frequency ratio ``ratio``; each gets its
+        own constant Ruiz equilibration (one scaling for a wide band leaves the low end
+        badly conditioned: seen cond 5e17 at 4 Hz with a 1.2 kHz band).  Positive
+        diagonal scalings never change the sign of ``det``, so brackets that straddle
+        segments stay valid; each refinement uses one segment's scaling throughout."""
+        self.asm = Assembler(self.system, segments=beam_segments_for(self.system, wmax))
+        n = max(1, int(np.ceil(np.log(wmax / wmin) / np.log(ratio))))
+        self._edges = np.geomspace(wmin, wmax, n + 1)
+        self._eq = {}
+        self._seg = None
+
+    def _segment(self, w) -> int:
+        if self._edges is None:
+            return -1
+        return int(np.clip(np.searchsorted(self._edges, w) - 1, 0, self._edges.size - 2))
+
+    def _use(self, seg: int):
+        if seg == self._seg or seg < 0:
+            return
+        if seg not in self._eq:
+            lo, hi = self._edges[seg], self._edges[seg + 1]
+            self.asm.equilibrate(np.linspace(lo, hi, 5))
+            self._eq[seg] = (self.asm._eq_rows.copy(), self.asm._eq_cols.copy())
+        self.asm._eq_rows, self.asm._eq_cols = self._eq[seg]
+        self._seg = seg
+
+    def _scaled(self, w: np.ndarray) -> np.ndarray:
+        """Scaled matrices on a grid, each frequency with its segment's scaling."""
+        out = np.empty((w.size, self.asm.n, self.asm.n))
+        segs = np.array([self._segment(x) for x in w])
+        for seg in np.unique(segs):
+            idx = np.nonzero(segs == seg)[0]
+            self._use(seg)
+            out[idx] = self.asm.scaled_matrix(w[idx])
+        return out
 
     # scalar criteria -------------------------------------------------------------
     def _svals(self, w):
+        if self._seg is None:
+            self._use(self._segment(w))
         S = self.asm.scaled_matrix(np.array([w]))[0]
         self.evaluations += 1
         sign, _ = np.linalg.slogdet(S)
@@ -162,6 +205,7 @@ class RootFinder:
 
     # searches --------------------------------------------------------------------
     def _refine(self, a, b, how) -> Root:
+        self._use(self._segment(0.5 * (a + b)))
         w = brentq(self.signed_sigma, a, b, xtol=1e-14 * b, rtol=max(self.rtol, 4.5e-16),
                    maxiter=200)
         m, smin = self.multiplicity(w)
@@ -172,7 +216,7 @@ class RootFinder:
         sign = np.empty(w.size)
         logd = np.empty(w.size)
         for i in range(0, w.size, 256):
-            s, l = np.linalg.slogdet(self.asm.scaled_matrix(w[i:i + 256]))
+            s, l = np.linalg.slogdet(self._scaled(w[i:i + 256]))
             sign[i:i + 256], logd[i:i + 256] = s, l
         self.evaluations += w.size
         return sign, logd
@@ -199,31 +243,47 @@ class RootFinder:
         return roots
 
     def _dip(self, a, b, depth):
+        seg = self._segment(0.5 * (a + b))
         if depth < 2:
             sub = self.search_interval(a, b, 33, how="dip re-scan", depth=depth + 1)
             if sub:
                 return sub
+        self._use(seg)
         res = minimize_scalar(self.sigma_min, bounds=(a, b), method="bounded",
                               options={"xatol": 1e-13 * b, "maxiter": 500})
         m, smin = self.multiplicity(res.x)
-        if m >= 1:
-            x = self._vfit(float(res.x))
-            m, smin = self.multiplicity(x)
-            return [Root(x, max(m, 1), smin, "minimum")]
-        return []
+        if m < 1:
+            return []
+        x = self._vfit(float(res.x))
+        m2, smin2 = self.multiplicity(x)
+        if m2 < 1 or smin2 > smin:      # the V-fit must not walk off the root
+            x, m2, smin2 = float(res.x), m, smin
+        return [Root(x, m2, smin2, "minimum")]
 
 
-def _merge(roots, rel=1e-7):
-    """Merge roots found twice (closer than ``rel``: below what the multiplicity test
-    resolves, so a genuine pair that close is reported as one repeated root)."""
+def _merge(roots, rel=1e-6):
+    """Merge roots found more than once.
+
+    Roots closer than ``rel`` are below what the multiplicity test (``delta = 1e-6``)
+    resolves; where round-off makes ``det`` cross zero several times inside that band
+    (weakly coupled systems, seen 1.2e-7 apart) the crossings are one root, placed at
+    their mean, with the largest multiplicity seen.
+    """
     roots = sorted(roots, key=lambda r: r.omega)
-    out = []
+    groups = []
     for r in roots:
-        if out and r.omega - out[-1].omega <= rel * r.omega:
-            if r.multiplicity > out[-1].multiplicity:
-                out[-1] = r
+        if groups and r.omega - groups[-1][-1].omega <= rel * r.omega:
+            groups[-1].append(r)
+        else:
+            groups.append([r])
+    out = []
+    for g in groups:
+        if len(g) == 1:
+            out.append(g[0])
             continue
-        out.append(r)
+        best = max(g, key=lambda r: (r.multiplicity, -r.sigma_min))
+        out.append(Root(float(np.mean([r.omega for r in g])), best.multiplicity,
+                        min(r.sigma_min for r in g), best.how))
     return out
 
 
@@ -259,7 +319,7 @@ def natural_frequencies(system, fmax_hz: float, fmin_hz: float = 0.0, *,
     finder = RootFinder(system, rtol=rtol)
     wmax = TWO_PI * fmax_hz
     wmin = max(TWO_PI * fmin_hz, 1e-5 * wmax)
-    finder.asm.equilibrate(np.linspace(wmin, wmax, 9))
+    finder.set_band(wmin, wmax)
     oracle = None
     expected = None
     notes = []

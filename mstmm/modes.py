@@ -26,7 +26,7 @@ import numpy as np
 from mstmm._blas import single_threaded
 import scipy.linalg
 
-from mstmm.assembly import Assembler
+from mstmm.assembly import Assembler, beam_segments_for
 from mstmm.elements import Beam, Hinge, RigidBody, skew
 from mstmm.transfer import beam_frame, beam_states_along, hinge_matrix
 
@@ -45,6 +45,24 @@ def _gauss(beam: Beam, omega: float):
     x, w = np.polynomial.legendre.leggauss(ng)
     L = beam.length
     return 0.5 * L * (x + 1.0), 0.5 * L * w
+
+
+def _beam_along(shape, beam, s_in):
+    """States at distances ``s_in`` from a beam's input end, each propagated from the
+    nearest preceding segment start (see :class:`~mstmm.assembly.Assembler`), so the
+    ``cosh(beta L)`` growth of one long transfer never amplifies the null vector's error."""
+    oe = shape.system.topology.elements[beam.id]
+    starts = shape.inputs[beam.id]
+    k = len(starts)
+    h = beam.length / k
+    s_in = np.atleast_1d(np.asarray(s_in, dtype=float))
+    seg = np.clip((s_in // h).astype(int), 0, k - 1)
+    out = np.empty((s_in.size, 12))
+    for j in np.unique(seg):
+        idx = np.nonzero(seg == j)[0]
+        out[idx] = beam_states_along(beam, shape.omega, oe.beam_reversed, s_in[idx] - j * h,
+                                     starts[j][:, None])[:, :, 0]
+    return out
 
 
 @dataclass
@@ -91,9 +109,7 @@ class ModeShape:
             oe = self.system.topology.elements[body]
             s = self.system.beam_coordinate(el, at)
             s_in = el.length - s if oe.beam_reversed else s
-            Z = beam_states_along(el, self.omega, oe.beam_reversed, [s_in],
-                                  self.inputs[body][0][:, None])[0, :, 0]
-            return Z[:6]
+            return _beam_along(self, el, [s_in])[0, :6]
         raise ValueError(f"element {body} is a hinge; points lie on bodies")
 
     def point_motion(self, name: str) -> np.ndarray:
@@ -128,8 +144,7 @@ class ModeShape:
             elif b.rho > 0:
                 oe = self.system.topology.elements[b.id]
                 s, w = _gauss(b, quad_omega)
-                Z = beam_states_along(b, self.omega, oe.beam_reversed, s,
-                                      self.inputs[b.id][0][:, None])[:, :, 0]
+                Z = _beam_along(self, b, s)
                 R = beam_frame(b, oe.beam_reversed)
                 th_x = Z[:, 3:6] @ R[:, 0]
                 out[b.id] = np.concatenate([
@@ -152,8 +167,7 @@ class ModeShape:
             elif isinstance(el, Beam):
                 oe = self.system.topology.elements[el.id]
                 s, w = _gauss(el, quad_omega)
-                Z = beam_states_along(el, self.omega, oe.beam_reversed, s,
-                                      self.inputs[el.id][0][:, None])[:, :, 0]
+                Z = _beam_along(self, el, s)
                 R = beam_frame(el, oe.beam_reversed)
                 m_loc = Z[:, 6:9] @ R
                 q_loc = Z[:, 9:12] @ R
@@ -275,11 +289,11 @@ def shapes_at(system, omega: float, multiplicity: int = 1, asm: Assembler = None
 @single_threaded
 def mode_shapes(result) -> list:
     """All mode shapes of a :class:`~mstmm.eigen.ModalResult`, in order of frequency."""
-    asm = Assembler(result.system)
-    w = result.omegas
-    if w.size:
-        asm.equilibrate(np.linspace(w.min(), w.max(), 9))
+    asm = Assembler(result.system,
+                    segments=beam_segments_for(result.system, 2 * np.pi * result.fmax_hz))
     out = []
     for r in result.roots:
+        # constant scaling balanced around this root (the null vector is computed there)
+        asm.equilibrate(np.linspace(0.8 * r.omega, 1.25 * r.omega, 5))
         out += shapes_at(result.system, r.omega, r.multiplicity, asm)
     return out

@@ -23,7 +23,7 @@ import numpy as np
 
 from mstmm._blas import single_threaded
 
-from mstmm.assembly import Assembler, input_load
+from mstmm.assembly import Assembler, beam_segments_for, input_load
 from mstmm.elements import Beam, RigidBody, skew
 from mstmm.modes import _gauss, mode_shapes
 from mstmm.transfer import beam_states_along
@@ -80,8 +80,12 @@ def _resolve(system, inputs, outputs):
     return ins, outs
 
 
-def _point_rows(system, name, states_of, omega):
-    """Motion [r, theta] (nf, 6, k) of named point ``name`` from kept input states."""
+def _point_rows(system, name, states_of, omega, loads=()):
+    """Motion [r, theta] (nf, 6, k) of named point ``name`` from kept input states.
+
+    ``loads`` are the load columns (one per column of the states), needed for points
+    inside a beam that carries a distributed load.
+    """
     p = system.point(name)
     el = system.element(p.body)
     oe = system.topology.elements[p.body]
@@ -92,11 +96,12 @@ def _point_rows(system, name, states_of, omega):
         return np.concatenate([r, Z[:, 3:6]], axis=1)
     s = system.beam_coordinate(el, p.at)
     s_in = el.length - s if oe.beam_reversed else s
+    dist = np.array([ld.beam.get(p.body, np.zeros(3)) for ld in loads]) if loads else None
     out = np.empty((Z.shape[0], 6, Z.shape[2]), dtype=Z.dtype)
     for i, w in enumerate(omega):
         out[i] = beam_states_along(el, w, oe.beam_reversed, [s_in], Z[i],
                                    damped=np.iscomplexobj(Z),
-                                   beta=system.stiffness_proportional)[0, :6]
+                                   beta=system.stiffness_proportional, loads=dist)[0, :6]
     return out
 
 
@@ -140,7 +145,7 @@ def frf_direct(system, frequency_hz, inputs=None, outputs=None, *,
     ins, outs = _resolve(system, inputs, outputs)
     f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
     omega = TWO_PI * f
-    asm = Assembler(system)
+    asm = Assembler(system, segments=beam_segments_for(system, omega.max()))
     loads = [input_load(system, i) for i in ins]
     keep = {system.point(o.point).body for o in outs}
     keep |= {system.point(o.relative_to).body for o in outs if o.relative_to}
@@ -165,7 +170,7 @@ def frf_direct(system, frequency_hz, inputs=None, outputs=None, *,
 
         def motion(name, w=w, states_of=states_of):
             if name not in cache:
-                cache[name] = _point_rows(system, name, states_of, w)
+                cache[name] = _point_rows(system, name, states_of, w, loads)
             return cache[name]
         X = _relative_displacement(system, outs, motion)
         for oi, o in enumerate(outs):
@@ -288,13 +293,26 @@ def _static(system, ins, outs) -> np.ndarray:
     zz = np.concatenate([z, np.eye(len(ins))[None]], axis=1)
     X = _relative_displacement(
         system, outs, lambda name: _point_rows(system, name,
-                                               lambda e: ev.inputs[e][0] @ zz, np.zeros(1)))
+                                               lambda e: ev.inputs[e][0] @ zz, np.zeros(1),
+                                               loads))
     return X[0].real
 
 
 def frf_modal(system, frequency_hz, inputs=None, outputs=None, *, basis=None,
-              **basis_kw) -> FRFResult:
-    """FRF by modal superposition (route (b), eq. 24-27) with the static residual."""
+              residual_on: str = "all", **basis_kw) -> FRFResult:
+    """FRF by modal superposition (route (b), eq. 24-27) with the static residual.
+
+    Parameters
+    ----------
+    residual_on : {"all", "displacement"}
+        ``"all"`` (default, the accurate choice): the residual flexibility of the
+        truncated modes moves quasi-statically, so it enters displacement, velocity
+        (``i omega R``) and acceleration (``-omega^2 R``) outputs.  ``"displacement"``:
+        only displacement outputs get it -- exactly what :class:`ModalStateSpace`
+        represents (a feedthrough ``D`` cannot carry ``i omega R``).
+    """
+    if residual_on not in ("all", "displacement"):
+        raise ValueError(f"residual_on must be 'all' or 'displacement', got {residual_on!r}")
     ins, outs = _resolve(system, inputs, outputs)
     basis = basis or modal_basis(system, ins, outs, **basis_kw)
     f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
@@ -302,13 +320,16 @@ def frf_modal(system, frequency_hz, inputs=None, outputs=None, *, basis=None,
     den = (basis.omega ** 2)[None] - (w ** 2)[:, None] + \
         2j * (basis.zeta * basis.omega)[None] * w[:, None]        # (nf, m)
     X = np.einsum("ik,nk,kj->nij", basis.Phi_out, 1.0 / den, basis.Phi_in)
-    if basis.residual is not None:
-        X = X + basis.residual[None]
     H = np.empty_like(X)
     for oi, o in enumerate(outs):
         fac = _quantity_factor(o.quantity, w)
+        res = 0.0
+        if basis.residual is not None and (residual_on == "all"
+                                           or o.quantity == "displacement"):
+            res = basis.residual[oi][None, :]
         for ii, i in enumerate(ins):
-            H[:, oi, ii] = X[:, oi, ii] * fac + _ground_term(i, o, w)
+            H[:, oi, ii] = (X[:, oi, ii] + (res[:, ii] if np.ndim(res) else 0.0)) * fac \
+                + _ground_term(i, o, w)
     return FRFResult(f, H, [o.name for o in outs], [i.name for i in ins], "modal",
                      {"n_modes": len(basis.omega), "residual": basis.residual is not None})
 
@@ -318,7 +339,9 @@ class ModalStateSpace:
     """``x' = A x + B u``, ``y = C x + D u`` with ``x = [q; q']`` (unit modal masses).
 
     Outputs follow each channel's quantity: displacement rows ``[Phi, 0]`` (+ static
-    residual in ``D``), velocity ``[0, Phi]``, acceleration
+    residual in ``D``; velocity and acceleration rows carry no residual, so this model
+    equals ``frf_modal(..., residual_on="displacement")``), velocity ``[0, Phi]``,
+    acceleration
     ``[-Phi Omega^2, -Phi 2 Z Omega]`` with ``D = Phi Phi_in`` (+ the ground's own
     acceleration for absolute outputs of a base-acceleration input).  Absolute
     displacement or velocity outputs of a base-acceleration input append the ground's

@@ -213,7 +213,7 @@ def beam_matrix(beam: Beam, omega, *, reversed_=False, s=None, damped=False, bet
 
 
 def beam_states_along(beam: Beam, omega: float, reversed_: bool, s, Z_in, *, damped=False,
-                      beta=0.0) -> np.ndarray:
+                      beta=0.0, loads=None) -> np.ndarray:
     """Global state vectors at distances ``s`` from the input end of a beam.
 
     Parameters
@@ -222,6 +222,10 @@ def beam_states_along(beam: Beam, omega: float, reversed_: bool, s, Z_in, *, dam
     s : ndarray, shape (m,)  [m]
     Z_in : ndarray, shape (12, k)
         Input-end state(s).
+    loads : ndarray, shape (k, 3), optional  [N/m]
+        Uniform distributed force (global frame) acting with each column of ``Z_in``:
+        its particular solution (augmented exponential, as in :func:`beam_matrix`) is
+        added column by column.
 
     Returns
     -------
@@ -231,5 +235,15 @@ def beam_states_along(beam: Beam, omega: float, reversed_: bool, s, Z_in, *, dam
     R = beam_frame(beam, reversed_)
     B = _block4(R)
     A = beam_field_matrix(beam, np.array([omega]), damped=damped, beta=beta)[0]
-    E = scipy.linalg.expm(A[None] * s[:, None, None])
-    return B @ E @ (B.T @ Z_in)
+    if loads is None or not np.any(loads):
+        E = scipy.linalg.expm(A[None] * s[:, None, None])
+        return B @ E @ (B.T @ Z_in)
+    loads = np.asarray(loads, dtype=float)
+    k = loads.shape[0]
+    Aug = np.zeros((s.size, 12 + k, 12 + k), dtype=A.dtype)
+    Aug[:, :12, :12] = A[None] * s[:, None, None]
+    Aug[:, 9:12, 12:] = (loads @ R).T[None] * s[:, None, None]
+    E = scipy.linalg.expm(Aug)
+    hom = B @ E[:, :12, :12] @ (B.T @ Z_in)
+    part = B @ E[:, :12, 12:]                 # (m, 12, k): column j for load j
+    return hom + part
