@@ -112,7 +112,7 @@ def _modes(system, n, beam_elements):
     f, V = f[keep], V[:, keep]
     m = min(V.shape[1], n)
     W = gm.M_full @ V[:, :m]
-    return f[:m], V[:, :m], W
+    return f[:m], V[:, :m], W, gm.M_full
 
 
 def mac(Va, Wa, Vb, Wb) -> np.ndarray:
@@ -217,16 +217,16 @@ def calibrate(system, params, test_hz, *, weights=None, regularisation: float = 
     lo = np.log([p.lower for p in params])
     hi = np.log([p.upper for p in params])
     nm = n + extra_modes
-    f0, V0, W0 = _modes(system, nm, beam_elements)
+    f0, V0, W0, M0 = _modes(system, nm, beam_elements)
     if f0.size < n:
         raise ValueError(f"the prior model has only {f0.size} modes; {n} measured")
     ref = {"V": V0[:, :n], "W": W0[:, :n], "f": f0[:n]}
     notes = []
 
-    def track(f, V, W):
+    def track(f, V, W, Mc):
         """Hungarian assignment of the reference shapes to the current modes by MAC
         (with frequency proximity as a tie-break)."""
-        M = mac(ref["V"], ref["W"], V, W)                      # (n, nm)
+        M = mac(ref["V"], Mc @ ref["V"], V, W)   # one metric: the current mass (n, nm)
         df = np.abs(f[None, :] - ref["f"][:, None]) / ref["f"][:, None]
         rows, cols = linear_sum_assignment(-(M - 0.5 * np.minimum(df, 1.0)))
         order = np.argsort(rows)
@@ -237,7 +237,7 @@ def calibrate(system, params, test_hz, *, weights=None, regularisation: float = 
         # functions of the parameters, so the Jacobian is well defined even where modes
         # are nearly degenerate); MAC tracking between rounds checks that no mode swapped
         s = apply(system, params, np.exp(x))
-        f, V, W = _modes(s, nm, beam_elements)
+        f, V, W, _ = _modes(s, nm, beam_elements)
         r = w * (f[:n] - test) / test
         clear = clear_weight * np.maximum(0.0, (f_clear - f[n:]) / f_clear)
         clear = np.concatenate([clear, np.zeros(max(0, nm - n - clear.size))])
@@ -253,23 +253,30 @@ def calibrate(system, params, test_hz, *, weights=None, regularisation: float = 
         nfev += sol.nfev
         moved = np.max(np.abs(sol.x - x)) if x.size else 0.0
         s = apply(system, params, np.exp(sol.x))
-        f, V, W = _modes(s, nm, beam_elements)
-        idx, macs = track(f, V, W)
-        if not np.array_equal(idx, np.arange(n)):
+        f, V, W, Mc = _modes(s, nm, beam_elements)
+        idx, macs = track(f, V, W, Mc)
+        swaps = [(i, int(j)) for i, j in enumerate(idx) if i != j]
+        # modes of a near-degenerate cluster (within 5 %) mix freely: MAC cannot order
+        # them, so exchanges inside such a cluster are not swaps
+        real = [(i, j) for i, j in swaps
+                if j >= n or abs(ref["f"][i] - ref["f"][j]) > 0.05 * ref["f"][i]]
+        if real:
             notes.append(f"round {k + 1}: MAC tracking found modes out of order "
-                         f"({[(i + 1, j + 1) for i, j in enumerate(idx) if i != j]}); "
-                         "step rejected")
+                         f"({[(i + 1, j + 1) for i, j in real]}); step rejected")
             break
+        if swaps:
+            notes.append(f"round {k + 1}: near-degenerate modes exchanged shapes "
+                         f"({[(i + 1, j + 1) for i, j in swaps]}), accepted")
         x = sol.x
         ref = {"V": V[:, :n], "W": W[:, :n], "f": f[:n]}
         if moved < 1e-6:
             break
     s = apply(system, params, np.exp(x))
-    f, V, W = _modes(s, nm, beam_elements)
+    f, V, W, _ = _modes(s, nm, beam_elements)
     idx = np.arange(n)
-    mac0 = np.array([mac(V0[:, [i]], W0[:, [i]], V[:, [i]], W[:, [i]])[0, 0]
-                     for i in range(n)])
-    in_order = bool(f.size > n and f[n] > f[n - 1] and np.all(np.diff(f[:n]) >= 0))
+    mac0 = np.array([mac(V0[:, [i]], W0[:, [i]], V[:, [i]], M0 @ V[:, [i]])[0, 0]
+                     for i in range(n)])             # in the prior's mass metric
+    in_order = bool((f.size == n or f[n] > f[n - 1]) and np.all(np.diff(f[:n]) >= 0))
     for i, m in enumerate(mac0):
         if m < 0.5:
             notes.append(f"mode {i + 1} changed shape during the fit (MAC {m:.2f} with "

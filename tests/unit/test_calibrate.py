@@ -1,0 +1,73 @@
+"""Model updating (mstmm.calibrate) on a model with a known answer."""
+
+import numpy as np
+import pytest
+
+from mstmm import Hinge, RigidBody, System
+from mstmm.calibrate import Parameter, apply, calibrate, load_spec
+from mstmm.elements import ModelError
+from mstmm.global_form import GlobalModel
+
+INF = np.inf
+
+
+def _chain(k1=1e6, k2=4e5):
+    # two masses in series along z (other directions rigid): a 2-DOF chain
+    els = [RigidBody(1, "m1", mass=10.0, cm=[0, 0, 0.1], inertia=[1, 1, 1]),
+           RigidBody(2, "m2", mass=5.0, cm=[0, 0, 0.3], inertia=[1, 1, 1]),
+           Hinge(10, (1, "ground"), at=[0, 0, 0.1], k=[INF, INF, k1], kr=[INF] * 3),
+           Hinge(11, (2, 1), at=[0, 0, 0.3], k=[INF, INF, k2], kr=[INF] * 3)]
+    return System(tuple(els), name="chain")
+
+
+def _freqs(system):
+    return GlobalModel(system).frequencies_hz(fmin_hz=1e-9)
+
+
+def test_recovers_known_stiffnesses():
+    # the "test" frequencies come from the same model with k1 x 1.1 and k2 x 0.95, so the
+    # answer is known (near the prior: the 2-DOF inverse eigenvalue problem has a second,
+    # distant solution -- seen at k1 x 0.96, k2 x 1.08 for a target of 1.3 / 0.8);
+    # 1e-4 tolerance: the regularisation (1e-8) biases by ~1e-8
+    truth = _freqs(_chain(1.1e6, 3.8e5))
+    params = [Parameter("k1", ((10, "k", 2),), 0.2, 5.0),
+              Parameter("k2", ((11, "k", 2),), 0.2, 5.0)]
+    res = calibrate(_chain(), params, truth, regularisation=1e-8, extra_modes=0)
+    np.testing.assert_allclose(res.theta, [1.1, 0.95], rtol=1e-4)
+    assert res.max_error_pct < 1e-3
+    assert res.in_order
+    assert np.all(res.mac_to_prior > 0.9)
+    text = res.report()
+    assert "k1" in text and "fitted" in text
+
+
+def test_bounds_are_respected():
+    # asking for frequencies the bounds cannot reach stops at the bound, not beyond
+    truth = 3.0 * _freqs(_chain())          # needs x9 stiffness
+    params = [Parameter("k1", ((10, "k", 2),), 0.5, 2.0),
+              Parameter("k2", ((11, "k", 2),), 0.5, 2.0)]
+    res = calibrate(_chain(), params, truth, regularisation=1e-8, extra_modes=0)
+    assert np.all(res.theta <= 2.0 + 1e-9) and np.all(res.theta >= 0.5 - 1e-9)
+    assert "AT BOUND" in res.report()
+
+
+def test_apply_scales_the_named_fields_only():
+    s = apply(_chain(), [Parameter("m", ((1, "mass", None),), 0.5, 2.0)], [1.5])
+    assert s.element(1).mass == pytest.approx(15.0)
+    np.testing.assert_allclose(np.diag(s.element(1).inertia), [1.5] * 3)
+    assert s.element(2).mass == 5.0
+
+
+def test_bad_parameter_bounds():
+    with pytest.raises(ModelError, match="lower"):
+        Parameter("x", ((10, "k", 2),), 1.5, 2.0)
+
+
+def test_bundled_spec_loads():
+    spec = load_spec(__import__("mstmm.modelfile", fromlist=["package_file"])
+                     .package_file("ufcmt_calibration.toml"))
+    assert spec["prior"].name == "ufcmt_prior.toml" and spec["prior"].exists()
+    assert len(spec["params"]) >= 10
+    # the paper's bearing maxima are upper bounds (ambient paper 3.4)
+    journal = next(p for p in spec["params"] if p.name.startswith("journal"))
+    assert journal.upper == 1.0
