@@ -101,6 +101,10 @@ def _skeleton(system):
     for b in system.bodies:
         if isinstance(b, Beam):
             segs.append((b.id, b.start, b.end))
+    for p in system.points:                     # named points hang on their bodies
+        b = system.element(p.body)
+        if isinstance(b, RigidBody):
+            segs.append((b.id, np.asarray(b.cm), np.asarray(p.at)))
     return segs
 
 
@@ -134,7 +138,16 @@ def plot_mode(shape, path, scale=None, title=None):
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
-    ax.set_title(title or f"{system.name}: mode at {shape.frequency_hz:.2f} Hz")
+    for b in system.bodies:                     # the most-moving body stands out
+        if isinstance(b, RigidBody) and b.kind != "flake":
+            d = np.linalg.norm(shape.motion(b.id, b.cm)[:3])
+            if d > 0.3 * dmax:
+                ax.scatter(*(b.cm + s * shape.motion(b.id, b.cm)[:3]), color=cmap(d / dmax),
+                           s=40)
+    import textwrap
+    text = title or f"{system.name}: mode at {shape.frequency_hz:.2f} Hz"
+    ax.set_title("\n".join(textwrap.fill(line, 90) for line in text.splitlines()),
+                 fontsize=9)
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
