@@ -136,6 +136,13 @@ def _cmd_frf(args):
     from mstmm.response import frf_direct, frf_modal
     system = _load(args.model)
     f = np.linspace(args.fmin, args.fmax, args.points)
+    if args.method == "auto":
+        # modal damping exists only in modal superposition; a model that declares it and
+        # has no physical dampers would otherwise get an undamped direct FRF
+        physical = system.stiffness_proportional > 0 or any(
+            np.any(h.c) or np.any(h.cr) for h in system.hinges)
+        args.method = "modal" if system.modal_damping > 0 and not physical else "direct"
+        log.info("frf method: %s", args.method)
     if args.method == "direct":
         res = frf_direct(system, f, [args.input], [args.output])
     else:
@@ -185,7 +192,9 @@ def main(argv=None) -> int:
     p.add_argument("--fmin", type=float, default=1.0, help="[Hz]")
     p.add_argument("--fmax", type=float, default=1500.0, help="[Hz]")
     p.add_argument("--points", type=int, default=600)
-    p.add_argument("--method", choices=("direct", "modal"), default="direct")
+    p.add_argument("--method", choices=("auto", "direct", "modal"), default="auto",
+                   help="auto (default): modal superposition when the model declares modal "
+                        "damping and has no physical dampers, else the direct solution")
     p.add_argument("--modes-fmax", type=float, default=None,
                    help="modal method: keep modes up to this frequency [Hz]")
     p.add_argument("--json", action="store_true", help="print one JSON document")
