@@ -105,6 +105,10 @@ def apply(system, params, theta):
     return system.replace(elements=tuple(by_id[e.id] for e in system.elements))
 
 
+_DOF_DIRS = {"r_x": "x", "r_y": "y", "r_z": "z",
+             "theta_x": "rx", "theta_y": "ry", "theta_z": "rz"}
+
+
 def _modes(system, n, beam_elements):
     gm = GlobalModel(system, beam_elements=beam_elements)
     f, V = gm.eig()
@@ -112,7 +116,36 @@ def _modes(system, n, beam_elements):
     f, V = f[keep], V[:, keep]
     m = min(V.shape[1], n)
     W = gm.M_full @ V[:, :m]
+    _modes.labels = gm.dof_labels
     return f[:m], V[:, :m], W, gm.M_full
+
+
+@dataclass(frozen=True)
+class ShapeTarget:
+    """Mode ``mode`` (1-based) must carry at least ``min_fraction`` of its kinetic energy
+    in ``body`` along/about ``directions`` (``x y z rx ry rz``), e.g. waviness paper 3.3:
+    mode 12 = the fly-cutting head moving along z."""
+
+    mode: int
+    body: int
+    directions: tuple
+    min_fraction: float
+    weight: float = 1.0
+
+
+def _shape_mask(labels, body, directions):
+    mask = np.zeros(len(labels), bool)
+    for i, lab in enumerate(labels):
+        parts = lab.split()
+        if len(parts) == 3 and parts[0] == "body" and int(parts[1]) == body \
+                and _DOF_DIRS.get(parts[2]) in directions:
+            mask[i] = True
+    return mask
+
+
+def _fraction(V, W, i, mask):
+    ke = V[:, i] * W[:, i]
+    return float(ke[mask].sum() / ke.sum())
 
 
 def mac(Va, Wa, Vb, Wb) -> np.ndarray:
@@ -189,7 +222,7 @@ class CalibrationResult:
 def calibrate(system, params, test_hz, *, weights=None, regularisation: float = 1e-3,
               beam_elements: int = 10, extra_modes: int = 8, rounds: int = 4,
               max_nfev: int = 200, clear_above_hz: Optional[float] = None,
-              clear_weight: float = 1.0) -> CalibrationResult:
+              clear_weight: float = 1.0, shapes=()) -> CalibrationResult:
     """Fit parameter factors so the model's first modes match ``test_hz``.
 
     Parameters
@@ -204,6 +237,8 @@ def calibrate(system, params, test_hz, *, weights=None, regularisation: float = 
         Model modes beyond ``n`` considered when tracking (so a mode can leave the band).
     rounds : int
         Outer rounds; the MAC reference shapes are refreshed after each.
+    shapes : sequence of ShapeTarget
+        Mode-shape targets, one-sided penalties ``weight * max(0, min - fraction)``.
     clear_above_hz : float, optional
         Every model mode that is not paired must lie above this frequency (default:
         3 % above the highest measured one): a one-sided penalty keeps unmeasured modes
@@ -218,6 +253,7 @@ def calibrate(system, params, test_hz, *, weights=None, regularisation: float = 
     hi = np.log([p.upper for p in params])
     nm = n + extra_modes
     f0, V0, W0, M0 = _modes(system, nm, beam_elements)
+    masks = [_shape_mask(_modes.labels, t.body, t.directions) for t in shapes]
     if f0.size < n:
         raise ValueError(f"the prior model has only {f0.size} modes; {n} measured")
     ref = {"V": V0[:, :n], "W": W0[:, :n], "f": f0[:n]}
@@ -241,7 +277,9 @@ def calibrate(system, params, test_hz, *, weights=None, regularisation: float = 
         r = w * (f[:n] - test) / test
         clear = clear_weight * np.maximum(0.0, (f_clear - f[n:]) / f_clear)
         clear = np.concatenate([clear, np.zeros(max(0, nm - n - clear.size))])
-        return np.concatenate([r, clear, np.sqrt(regularisation) * x])
+        sh = [t.weight * max(0.0, t.min_fraction - _fraction(V, W, t.mode - 1, mk))
+              for t, mk in zip(shapes, masks)]
+        return np.concatenate([r, clear, sh, np.sqrt(regularisation) * x])
 
     # start strictly inside the bounds: at a bound the finite-difference step is cut to
     # ~1e-10 and the Jacobian becomes round-off (seen: entries ~1e8)
@@ -277,6 +315,12 @@ def calibrate(system, params, test_hz, *, weights=None, regularisation: float = 
     mac0 = np.array([mac(V0[:, [i]], W0[:, [i]], V[:, [i]], M0 @ V[:, [i]])[0, 0]
                      for i in range(n)])             # in the prior's mass metric
     in_order = bool((f.size == n or f[n] > f[n - 1]) and np.all(np.diff(f[:n]) >= 0))
+    for t, mk in zip(shapes, masks):
+        fr = _fraction(V, W, t.mode - 1, mk)
+        ok = "met" if fr >= t.min_fraction else "NOT met"
+        notes.append(f"shape target mode {t.mode}: body {t.body} {'/'.join(t.directions)} "
+                     f"carries {fr:.0%} of the kinetic energy (target >= "
+                     f"{t.min_fraction:.0%}): {ok}")
     for i, m in enumerate(mac0):
         if m < 0.5:
             notes.append(f"mode {i + 1} changed shape during the fit (MAC {m:.2f} with "
@@ -318,8 +362,17 @@ def load_spec(path):
         except (KeyError, TypeError, ValueError, IndexError) as err:
             raise ModelError(f"bad parameter entry ({err})", element=where,
                              source=str(path)) from None
+    shapes = []
+    for i, t in enumerate(doc.get("shape", [])):
+        try:
+            shapes.append(ShapeTarget(int(t["mode"]), int(t["body"]),
+                                      tuple(str(d) for d in t["directions"]),
+                                      float(t["min_fraction"]), float(t.get("weight", 1.0))))
+        except (KeyError, TypeError, ValueError) as err:
+            raise ModelError(f"bad shape entry ({err})", element=f"shape {i + 1}",
+                             source=str(path)) from None
     prior = cal.get("prior")
-    return {"prior": (path.parent / prior) if prior else None,
+    return {"prior": (path.parent / prior) if prior else None, "shapes": shapes,
             "regularisation": float(cal.get("regularisation", 1e-3)),
             "beam_elements": int(cal.get("beam_elements", 10)),
             "params": params}

@@ -116,7 +116,7 @@ def _cmd_calibrate(args):
     if not test:
         raise ValueError(f"{prior_path}: no [[reference_mode]] entries to calibrate against")
     res = calibrate(prior, spec["params"], test, regularisation=spec["regularisation"],
-                    beam_elements=spec["beam_elements"])
+                    beam_elements=spec["beam_elements"], shapes=spec["shapes"])
     out = write_calibrated(res, args.output, prior_path=prior_path, spec_path=spec_path)
     if args.json:
         print(json.dumps({

@@ -71,3 +71,16 @@ def test_bundled_spec_loads():
     # the paper's bearing maxima are upper bounds (ambient paper 3.4)
     journal = next(p for p in spec["params"] if p.name.startswith("journal"))
     assert journal.upper == 1.0
+    # the shapes the waviness paper names (3.3): modes 12, 14, 17
+    assert sorted(t.mode for t in spec["shapes"]) == [12, 14, 17]
+
+
+def test_shape_target_is_reported():
+    from mstmm.calibrate import ShapeTarget
+    truth = _freqs(_chain(1.1e6, 3.8e5))
+    params = [Parameter("k1", ((10, "k", 2),), 0.2, 5.0),
+              Parameter("k2", ((11, "k", 2),), 0.2, 5.0)]
+    # mode 2 of the chain is dominated by the light upper mass m2 along z
+    res = calibrate(_chain(), params, truth, regularisation=1e-8, extra_modes=0,
+                    shapes=[ShapeTarget(2, 2, ("z",), 0.5)])
+    assert any("shape target mode 2" in n and ": met" in n for n in res.notes), res.notes

@@ -51,7 +51,7 @@ def test_topology_is_the_papers(ufcmt):
     assert topo.root == 44
 
 
-@pytest.mark.xfail(strict=True, reason="issue 3 open: the calibration within the physical bounds of mstmm/models/ufcmt_calibration.toml reaches max 19.9 % / RMS 5.3 %; modes 14-15 (head rocking) stay 8-20 %% low: a rigid head at the paper's maximum bearing stiffnesses cannot reach 582/691 Hz")
+@pytest.mark.xfail(strict=True, reason="issue 3 open: the calibration within the physical bounds of mstmm/models/ufcmt_calibration.toml reaches max 19.9 % / RMS 5.4 %; modes 14-15 (head rocking) stay 8-20 %% low: a rigid head at the paper's maximum bearing stiffnesses cannot reach 582/691 Hz")
 def test_table3_within_3_percent(ufcmt):
     _, res, _ = ufcmt
     f = res.frequencies_hz[:18]
@@ -76,7 +76,6 @@ def _head_z(c):
     return c.body_fraction(33, ("z",))
 
 
-@pytest.mark.xfail(strict=True, reason="issue 3 open: the calibration within the physical bounds of mstmm/models/ufcmt_calibration.toml reaches max 19.9 % / RMS 5.3 %; the fit moved the head-z mode to 253 Hz (mode 11) and the slider-x mode to mode 12")
 def test_mode_12_head_moves_along_z(ufcmt):
     # waviness paper 3.3: "In the 12th mode, the fly cutting head is moving along the z-axis"
     _, _, shapes = ufcmt
@@ -84,7 +83,7 @@ def test_mode_12_head_moves_along_z(ufcmt):
     assert c.kinetic[0][:2] == (33, "z"), c.description
 
 
-@pytest.mark.xfail(strict=True, reason="issue 3 open: the calibration within the physical bounds of mstmm/models/ufcmt_calibration.toml reaches max 19.9 % / RMS 5.3 %; mode 14 is the spindle moving laterally in the journal, not the head rocking")
+@pytest.mark.xfail(strict=True, reason="issue 3 open: the calibration within the physical bounds of mstmm/models/ufcmt_calibration.toml reaches max 19.9 % / RMS 5.4 %; mode 14 is the spindle moving laterally in the journal, not the head rocking")
 def test_mode_14_head_deforms(ufcmt):
     # waviness paper 3.3: "The 14th mode shape is the deformation of the fly cutting head";
     # with a rigid head that is the head rocking on its supports (rotation about x or y)
