@@ -28,7 +28,7 @@ import scipy.linalg
 
 from mstmm.assembly import Assembler, beam_segments_for
 from mstmm.elements import Beam, Hinge, RigidBody, skew
-from mstmm.transfer import beam_frame, beam_states_along, hinge_matrix
+from mstmm.transfer import beam_frame, beam_states_along
 
 DIRS = ("x", "y", "z", "rx", "ry", "rz")
 

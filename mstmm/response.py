@@ -17,14 +17,14 @@ structure carries the inertia load ``-M iota a_g`` (``iota`` the rigid translati
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Optional, Sequence
+from typing import Optional
 
 import numpy as np
 
 from mstmm._blas import single_threaded
 
 from mstmm.assembly import Assembler, beam_segments_for, input_load
-from mstmm.elements import Beam, RigidBody, skew
+from mstmm.elements import RigidBody, skew
 from mstmm.modes import _gauss, mode_shapes
 from mstmm.transfer import beam_states_along
 
@@ -149,7 +149,6 @@ def frf_direct(system, frequency_hz, inputs=None, outputs=None, *,
     loads = [input_load(system, i) for i in ins]
     keep = {system.point(o.point).body for o in outs}
     keep |= {system.point(o.relative_to).body for o in outs if o.relative_to}
-    n = asm.n
     H = np.empty((f.size, len(outs), len(ins)), dtype=complex)
     for a in range(0, f.size, chunk):
         w = omega[a:a + chunk]
