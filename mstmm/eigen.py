@@ -211,6 +211,77 @@ class RootFinder:
         m, smin = self.multiplicity(w)
         return Root(w, max(m, 1), smin, how)
 
+    def _det_batch(self, w, segs):
+        """sign(det) and log|det| of the scaled matrix at ``w``, each with the scaling
+        of the segment ``segs[k]`` (one segment per bracket keeps a bracket's function
+        continuous)."""
+        sign = np.empty(w.size)
+        logd = np.empty(w.size)
+        for seg in np.unique(segs):
+            k = np.nonzero(segs == seg)[0]
+            self._use(int(seg))
+            sign[k], logd[k] = np.linalg.slogdet(self.asm.scaled_matrix(w[k]))
+        self.evaluations += w.size
+        return sign, logd
+
+    def _svals_batch(self, w, segs):
+        out = np.empty((w.size, self.asm.n))
+        for seg in np.unique(segs):
+            k = np.nonzero(segs == seg)[0]
+            self._use(int(seg))
+            out[k] = np.linalg.svd(self.asm.scaled_matrix(w[k]), compute_uv=False)
+        self.evaluations += w.size
+        return out
+
+    def _refine_many(self, a, b, how, maxiter: int = 100) -> list:
+        """Refine all sign-change brackets at once (Illinois false position on the scaled
+        determinant, batched over brackets), then test every multiplicity in one batch.
+
+        ``g(w) = sign(det) exp(log|det| - log|det(a)|)`` is analytic inside a bracket, so
+        the iteration converges superlinearly to ``rtol``; brackets that stall are
+        bisected.
+        """
+        if a.size == 0:
+            return []
+        a, b = a.astype(float).copy(), b.astype(float).copy()
+        segs = np.array([self._segment(0.5 * (x + y)) for x, y in zip(a, b)])
+        sa, la = self._det_batch(a, segs)
+        sb, lb = self._det_batch(b, segs)
+        ref = la.copy()
+        fa = sa * np.exp(la - ref)
+        fb = sb * np.exp(np.clip(lb - ref, -700, 700))
+        done = np.zeros(a.size, bool)
+        for _ in range(maxiter):
+            live = ~done
+            if not live.any():
+                break
+            with np.errstate(divide="ignore", invalid="ignore"):
+                c = b - fb * (b - a) / (fb - fa)
+            lo, hi = np.minimum(a, b), np.maximum(a, b)
+            bad = ~np.isfinite(c) | (c <= lo) | (c >= hi)
+            c[bad] = 0.5 * (a[bad] + b[bad])
+            sc, lc = self._det_batch(c[live], segs[live])
+            fc = np.zeros(a.size)
+            fc[live] = sc * np.exp(np.clip(lc - ref[live], -700, 700))
+            flip = live & (fc * fb < 0)
+            keep = live & ~flip
+            a[flip], fa[flip] = b[flip], fb[flip]
+            fa[keep] *= 0.5                                   # Illinois step
+            b[live], fb[live] = c[live], fc[live]
+            done |= live & ((np.abs(b - a) <= self.rtol * np.abs(b)) | (fc == 0))
+        w = b
+        d = 1e-6
+        s0 = self._svals_batch(w, segs)
+        s_lo = self._svals_batch(w * (1 - d), segs)
+        s_hi = self._svals_batch(w * (1 + d), segs)
+        roots = []
+        for k in range(w.size):
+            away = min(s_lo[k, -1], s_hi[k, -1])
+            m = int(np.sum(s0[k] < 1e-2 * away)) \
+                if away >= 100 * np.finfo(float).eps * s0[k, 0] else 0
+            roots.append(Root(float(w[k]), max(m, 1), float(s0[k, -1] / s0[k, 0]), how))
+        return roots
+
     def scan(self, w):
         """Scaled determinant sign and log-magnitude on a grid (batched)."""
         sign = np.empty(w.size)
@@ -230,9 +301,10 @@ class RootFinder:
         for i in np.nonzero(sign == 0)[0]:
             m, smin = self.multiplicity(w[i])
             roots.append(Root(w[i], max(m, 1), smin, how))
-        for i in np.nonzero(sign[:-1] * sign[1:] < 0)[0]:
-            roots.append(self._refine(w[i], w[i + 1], how))
-            changes.update((i, i + 1))
+        idx = np.nonzero(sign[:-1] * sign[1:] < 0)[0]
+        roots += self._refine_many(w[idx], w[idx + 1], how)
+        changes.update(idx.tolist())
+        changes.update((idx + 1).tolist())
         # dips of log|det| with no sign change beside them: hidden pairs or even roots
         for i in range(1, n - 1):
             if not (logd[i] < logd[i - 1] and logd[i] < logd[i + 1]):
