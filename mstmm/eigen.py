@@ -4,8 +4,8 @@ The search never silently misses a mode:
 
 1. *Bracket* on a frequency grid with a well-conditioned criterion: the sign of the
    determinant of the row- and column-scaled ``U_bar`` (:meth:`Assembler.scaled_matrix`).
-2. *Refine* every sign change with Brent's method on ``sign(det) * sigma_min`` (smooth
-   and linear near a simple root) to ``rtol`` (default 1e-12).
+2. *Refine* every sign change, all brackets at once, by Illinois false position on the
+   scaled determinant (analytic inside a bracket) to ``rtol`` (default 1e-12).
 3. *Look twice* where no sign change shows: every local dip of ``log|det|`` is
    re-scanned finely, which resolves near-coincident pairs; if no sign change appears
    there the smallest singular value is minimised, and a minimum at zero is a root of
@@ -29,7 +29,7 @@ import numpy as np
 
 from mstmm._blas import single_threaded
 import scipy.linalg
-from scipy.optimize import brentq, minimize_scalar
+from scipy.optimize import minimize_scalar
 
 from mstmm.assembly import Assembler, beam_segments_for
 
@@ -161,10 +161,6 @@ class RootFinder:
         sign, _ = np.linalg.slogdet(S)
         return sign, scipy.linalg.svd(S, compute_uv=False, check_finite=False)
 
-    def signed_sigma(self, w) -> float:
-        sign, s = self._svals(w)
-        return float(sign * s[-1]) if sign != 0 else 0.0
-
     def sigma_min(self, w) -> float:
         return float(self._svals(w)[1][-1])
 
@@ -204,13 +200,6 @@ class RootFinder:
         return x
 
     # searches --------------------------------------------------------------------
-    def _refine(self, a, b, how) -> Root:
-        self._use(self._segment(0.5 * (a + b)))
-        w = brentq(self.signed_sigma, a, b, xtol=1e-14 * b, rtol=max(self.rtol, 4.5e-16),
-                   maxiter=200)
-        m, smin = self.multiplicity(w)
-        return Root(w, max(m, 1), smin, how)
-
     def _det_batch(self, w, segs):
         """sign(det) and log|det| of the scaled matrix at ``w``, each with the scaling
         of the segment ``segs[k]`` (one segment per bracket keeps a bracket's function

@@ -20,6 +20,16 @@ def _plt():
     return plt
 
 
+def _save(fig, path, dpi):
+    plt = _plt()
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
+
+
 def _layout(topo):
     """Tree layout: root at the bottom, leaves on top, subtrees side by side."""
     pos = {}
@@ -79,12 +89,7 @@ def plot_topology(system, path, title=None):
                  f"U_bar {topo.n_rows} x {topo.n_unknowns})")
     ax.set_axis_off()
     ax.set_ylim(-1, max(p[1] for p in pos.values()) + 1)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path, 120)
 
 
 def _skeleton(system):
@@ -148,9 +153,4 @@ def plot_mode(shape, path, scale=None, title=None):
     text = title or f"{system.name}: mode at {shape.frequency_hz:.2f} Hz"
     ax.set_title("\n".join(textwrap.fill(line, 90) for line in text.splitlines()),
                  fontsize=9)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path, 110)
