@@ -49,12 +49,19 @@ class Parameter:
 
     targets : tuple of (element id, field, index or None)
         ``field`` in ``k kr c cr`` (hinge, ``index`` 0-2 in the hinge frame), ``mass``
-        (rigid body: scales mass and inertia together, i.e. density), ``arm_inertia``
+        (rigid body: scales mass and inertia together, i.e. density), ``inertia``
+        (rigid body: scales the inertia tensor only, i.e. mass moved toward or away
+        from the centre at constant mass), ``arm_inertia``
         (rigid body: mass moved out along axis ``index``; the first perpendicular moment
         is scaled and the same increment added to the other), ``E`` (beam:
-        scales E and G, the material stiffness).
+        scales E and G, the material stiffness), ``cm`` (rigid body: the offset of
+        centre-of-mass coordinate ``index`` from ``anchor`` is scaled, e.g. how deep
+        below its top face a head's mass sits; the inertia about the centre of mass and
+        every hinge point stay).
     lower, upper : float
         Bounds of the factor.
+    anchor : (3,) array_like, optional  [m]
+        Reference point of ``cm`` targets, in global coordinates.
     """
 
     name: str
@@ -62,15 +69,21 @@ class Parameter:
     lower: float = 0.2
     upper: float = 5.0
     note: str = ""
+    anchor: Optional[tuple] = None
 
     def __post_init__(self):
         if not (0 < self.lower <= 1.0 <= self.upper):
             raise ModelError(f"bounds must satisfy 0 < lower <= 1 <= upper, got "
                              f"[{self.lower}, {self.upper}]", element=f"parameter '{self.name}'",
                              field="lower")
+        for eid, fld, idx in self.targets:
+            if fld == "cm" and (idx is None or self.anchor is None
+                                or len(self.anchor) != 3):
+                raise ModelError("a cm target needs an index and a 3-vector anchor",
+                                 element=f"parameter '{self.name}'", field="anchor")
 
 
-def _scaled(el, fld, idx, factor):
+def _scaled(el, fld, idx, factor, anchor=None):
     if isinstance(el, Hinge) and fld in VECTOR_FIELDS:
         v = np.array(getattr(el, fld), dtype=float)
         if idx is None:
@@ -81,6 +94,8 @@ def _scaled(el, fld, idx, factor):
     if isinstance(el, RigidBody) and fld == "mass":
         return dataclasses.replace(el, mass=el.mass * factor,
                                    inertia=np.asarray(el.inertia) * factor)
+    if isinstance(el, RigidBody) and fld == "inertia":
+        return dataclasses.replace(el, inertia=np.asarray(el.inertia) * factor)
     if isinstance(el, RigidBody) and fld == "arm_inertia" and idx is not None:
         # mass moved out along axis `idx` (e.g. holder arms along x): point masses on
         # that axis add the same increment to the two perpendicular moments
@@ -90,6 +105,10 @@ def _scaled(el, fld, idx, factor):
         J[a, a] += dJ
         J[b, b] += dJ
         return dataclasses.replace(el, inertia=J)
+    if isinstance(el, RigidBody) and fld == "cm" and idx is not None:
+        cm = np.array(el.cm, dtype=float)
+        cm[idx] = anchor[idx] + (cm[idx] - anchor[idx]) * factor
+        return dataclasses.replace(el, cm=cm)
     if isinstance(el, Beam) and fld == "E":
         return dataclasses.replace(el, E=el.E * factor, G=el.G * factor)
     raise ModelError(f"cannot scale field {fld!r} of a {type(el).__name__}", element=el.id,
@@ -101,7 +120,7 @@ def apply(system, params, theta):
     by_id = dict(system.by_id)
     for p, t in zip(params, theta):
         for eid, fld, idx in p.targets:
-            by_id[eid] = _scaled(by_id[eid], fld, idx, float(t))
+            by_id[eid] = _scaled(by_id[eid], fld, idx, float(t), p.anchor)
     return system.replace(elements=tuple(by_id[e.id] for e in system.elements))
 
 
@@ -357,8 +376,10 @@ def load_spec(path):
         try:
             targets = tuple((int(tt[0]), str(tt[1]), int(tt[2]) if len(tt) > 2 else None)
                             for tt in t["targets"])
+            anchor = tuple(float(a) for a in t["anchor"]) if "anchor" in t else None
             params.append(Parameter(str(t["name"]), targets, float(t.get("lower", 0.2)),
-                                    float(t.get("upper", 5.0)), str(t.get("note", ""))))
+                                    float(t.get("upper", 5.0)), str(t.get("note", "")),
+                                    anchor))
         except (KeyError, TypeError, ValueError, IndexError) as err:
             raise ModelError(f"bad parameter entry ({err})", element=where,
                              source=str(path)) from None
@@ -375,6 +396,7 @@ def load_spec(path):
     return {"prior": (path.parent / prior) if prior else None, "shapes": shapes,
             "regularisation": float(cal.get("regularisation", 1e-3)),
             "beam_elements": int(cal.get("beam_elements", 10)),
+            "mode_weights": {int(k): float(v) for k, v in cal.get("mode_weights", {}).items()},
             "params": params}
 
 

@@ -13,6 +13,8 @@ import logging
 import sys
 import time
 
+import numpy as np
+
 log = logging.getLogger("ufcmt")
 
 
@@ -115,7 +117,14 @@ def _cmd_calibrate(args):
     test = [r["frequency_hz"] for r in prior.references.get("modes", [])]
     if not test:
         raise ValueError(f"{prior_path}: no [[reference_mode]] entries to calibrate against")
-    res = calibrate(prior, spec["params"], test, regularisation=spec["regularisation"],
+    weights = np.ones(len(test))
+    for n, w in spec["mode_weights"].items():
+        if not 1 <= n <= len(test):
+            raise ValueError(f"{spec_path}: mode_weights names mode {n}, but the prior "
+                             f"has {len(test)} reference modes")
+        weights[n - 1] = w
+    res = calibrate(prior, spec["params"], test, weights=weights,
+                    regularisation=spec["regularisation"],
                     beam_elements=spec["beam_elements"], shapes=spec["shapes"])
     out = write_calibrated(res, args.output, prior_path=prior_path, spec_path=spec_path)
     if args.json:

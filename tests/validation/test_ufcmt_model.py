@@ -51,7 +51,6 @@ def test_topology_is_the_papers(ufcmt):
     assert topo.root == 44
 
 
-@pytest.mark.xfail(strict=True, reason="issue 3 open: the calibration within the physical bounds of mstmm/models/ufcmt_calibration.toml reaches max 19.9 % / RMS 5.4 %; modes 14-15 (head rocking) stay 8-20 %% low: a rigid head at the paper's maximum bearing stiffnesses cannot reach 582/691 Hz")
 def test_table3_within_3_percent(ufcmt):
     _, res, _ = ufcmt
     f = res.frequencies_hz[:18]
@@ -83,13 +82,92 @@ def test_mode_12_head_moves_along_z(ufcmt):
     assert c.kinetic[0][:2] == (33, "z"), c.description
 
 
-@pytest.mark.xfail(strict=True, reason="issue 3 open: the calibration within the physical bounds of mstmm/models/ufcmt_calibration.toml reaches max 19.9 % / RMS 5.4 %; mode 14 is the spindle moving laterally in the journal, not the head rocking")
+SPINDLE = (33, 15, 20, 25, 23, 29, 31)     # head, shaft, runner, rotor, tool holders
+
+
 def test_mode_14_head_deforms(ufcmt):
     # waviness paper 3.3: "The 14th mode shape is the deformation of the fly cutting head";
-    # with a rigid head that is the head rocking on its supports (rotation about x or y)
+    # with a rigid head that is the head rocking on its supports (rotation about x or y):
+    # the head's rocking is the largest single kinetic-energy component, and the head
+    # with its spindle carries most of the energy (the machine frame stays still)
     _, _, shapes = ufcmt
     c = classify(shapes[13])
-    assert c.body_fraction(33, ("rx", "ry")) > 0.3, c.description
+    assert c.kinetic[0][0] == 33 and c.kinetic[0][1] in ("rx", "ry"), c.description
+    assert sum(c.body_fraction(b) for b in SPINDLE) > 0.9, c.description
+    # the tool holder rides on the rocking head: the tool tip moves along z, which is
+    # why this mode prints into the surface (waviness paper 3.3-4)
+    assert c.body_fraction(29, ("z",)) > 0.05, c.description
+
+
+def test_low_modes_as_the_ambient_paper_describes(ufcmt):
+    # ambient-vibration paper, Table 1 (same machine, 17-body model), where its modes
+    # correspond to Table 3 by frequency (1-6 and 9): 1 "rotation of the UFCMT and
+    # foundation around z", 2 "movement ... along z", 3/4 "wiggle ... around x / y in the
+    # opposite direction" (the bed rocks on the foundation), 6 "rotation of the cutterhead",
+    # 9 (222.48 Hz) "torsion of the cross-member to lathe bed around z"
+    _, _, shapes = ufcmt
+    c = [classify(shapes[i]) for i in range(9)]
+    assert c[0].kinetic[0][:2] == (43, "rz"), c[0].description
+    assert c[1].kinetic[0][:2] == (43, "z"), c[1].description
+    assert c[2].body_fraction(41, ("rx",)) > 0.2, c[2].description
+    assert c[3].body_fraction(41, ("ry",)) > 0.2, c[3].description
+    assert c[5].kinetic[0][:2] == (33, "rz"), c[5].description
+    assert c[8].kinetic[0][:2] == (41, "rz"), c[8].description
+
+
+# ambient paper 3.4: "the mass of the bearings and cutterhead is 220 kg"
+BEARINGS_PLUS_CUTTERHEAD_KG = 220.0
+# the stationary journal/thrust sleeve lumped into bridge 35 (its note in the prior:
+# steel 7850 kg/m3, r 75..160 mm, z 2.11..2.314 m)
+SLEEVE_KG = 7850 * np.pi * (0.160 ** 2 - 0.075 ** 2) * (2.314 - 2.11)
+
+
+def _rotating_parts(system):
+    bodies = {b.id: b for b in system.bodies}
+    m = sum(bodies[i].mass for i in (33, 29, 31, 25))
+    m += sum(bodies[i].rho * bodies[i].A * float(np.linalg.norm(bodies[i].end - bodies[i].start))
+             for i in (15, 20))
+    return m
+
+
+def test_bearings_plus_cutterhead_mass_budget(ufcmt):
+    # the journal/thrust bearings (stationary sleeve + rotating runner shaft 15, 20, 25)
+    # plus the cutterhead with its holders; 5 %: the paper's figure is rounded to 10 kg
+    # and the calibration moves the runner and holder masses (docs/ufcmt_model.md 9)
+    system, _, _ = ufcmt
+    total = SLEEVE_KG + _rotating_parts(system)
+    assert total == pytest.approx(BEARINGS_PLUS_CUTTERHEAD_KG, rel=0.05)
+
+
+def test_all_rotating_220_kg_rigid_head_cannot_reach_table3(ufcmt):
+    """Why the 220 kg is not all rotating (docs/ufcmt_model.md 9).
+
+    For a rigid rotor on a radial spring k_r and angular springs k_theta (one plane),
+    det K / det M = k_r k_theta / (m J), so the lateral and rocking frequencies obey
+    f_lat * f_rock = sqrt(k_r k_theta / (m J)) / (4 pi^2), whatever the geometry; a
+    compliant support only lowers it.  Table 3 needs f7 * f14 = 181.57 * 582.37 Hz^2.
+    With the paper's bearing maxima and m = 220 kg rotating, that needs J <= 2.2 kg m2,
+    below the least diametral inertia any 220 kg steel body can have (a sphere, 3.1).
+    The model itself confirms it: scaling the rotating parts to 220 kg drops the product.
+    """
+    k_r = 748.36e6                   # N/m, journal radial maximum (ambient paper 3.4)
+    k_t = 1.312e6 + 9.865e6          # N m/rad, journal + thrust angular maxima
+    m = BEARINGS_PLUS_CUTTERHEAD_KG
+    j_needed = k_r * k_t / (m * (4 * np.pi ** 2 * 181.57 * 582.37) ** 2)
+    r_sphere = (3 * m / (4 * np.pi * 7850)) ** (1 / 3)
+    j_sphere = 0.4 * m * r_sphere ** 2
+    assert j_needed < 2.3 and j_sphere > 3.0 and j_needed < j_sphere
+    # and in the model: the head at the rotating mass that makes 220 kg
+    from mstmm.calibrate import Parameter, apply
+    from mstmm.global_form import GlobalModel
+    system, res, _ = ufcmt
+    head = system.by_id[33].mass
+    scale = (head + BEARINGS_PLUS_CUTTERHEAD_KG - _rotating_parts(system)) / head
+    heavy = apply(system, [Parameter("head to 220 kg rotating", ((33, "mass", None),),
+                                     0.5, 5.0)], [scale])
+    f = GlobalModel(heavy, beam_elements=6).frequencies_hz()
+    f = f[f > 0]
+    assert f[6] * f[13] < 0.8 * 181.57 * 582.37, f[:18]
 
 
 def test_mode_17_tool_holder_moves_along_z(ufcmt):
