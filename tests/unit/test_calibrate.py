@@ -58,6 +58,32 @@ def test_apply_scales_the_named_fields_only():
     assert s.element(2).mass == 5.0
 
 
+def test_cm_and_inertia_parameters():
+    # cm: the offset from the anchor is scaled (0.1 m above z = 0 -> 0.25 m), the inertia
+    # about the centre of mass is kept; inertia: the tensor only, at constant mass
+    cm = Parameter("depth", ((1, "cm", 2),), 0.5, 3.0, anchor=(0.0, 0.0, 0.0))
+    gy = Parameter("gyration", ((2, "inertia", None),), 0.5, 2.0)
+    s = apply(_chain(), [cm, gy], [2.5, 0.5])
+    np.testing.assert_allclose(s.element(1).cm, [0, 0, 0.25])
+    np.testing.assert_allclose(np.diag(s.element(1).inertia), [1, 1, 1])
+    assert s.element(2).mass == 5.0
+    np.testing.assert_allclose(np.diag(s.element(2).inertia), [0.5] * 3)
+    with pytest.raises(ModelError, match="anchor"):
+        Parameter("depth", ((1, "cm", 2),), 0.5, 3.0)
+
+
+def test_mode_weights_shift_the_compromise():
+    # one parameter, two modes it cannot both match: weighting mode 2 moves the fit
+    # toward mode 2's own solution (the unweighted fit sits between the two)
+    truth = _freqs(_chain()) * np.array([1.2, 1.0])
+    params = [Parameter("k1", ((10, "k", 2),), 0.2, 5.0)]
+    plain = calibrate(_chain(), params, truth, regularisation=1e-8, extra_modes=0)
+    heavy = calibrate(_chain(), params, truth, weights=[1.0, 10.0], regularisation=1e-8,
+                      extra_modes=0)
+    assert abs(heavy.errors_pct[1]) < abs(plain.errors_pct[1])
+    assert abs(heavy.errors_pct[0]) > abs(plain.errors_pct[0])
+
+
 def test_bad_parameter_bounds():
     with pytest.raises(ModelError, match="lower"):
         Parameter("x", ((10, "k", 2),), 1.5, 2.0)
@@ -73,6 +99,9 @@ def test_bundled_spec_loads():
     assert journal.upper == 1.0
     # the shapes the waviness paper names (3.3): modes 12, 14, 17
     assert sorted(t.mode for t in spec["shapes"]) == [12, 14, 17]
+    assert spec["mode_weights"] == {10: 2.0}
+    depth = next(p for p in spec["params"] if "depth" in p.name)
+    assert depth.anchor is not None and len(depth.anchor) == 3
 
 
 def test_shape_target_is_reported():
