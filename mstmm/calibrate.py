@@ -400,6 +400,36 @@ def load_spec(path):
             "params": params}
 
 
+def calibrate_spec(spec_path, prior_path=None):
+    """Run the calibration a spec file describes (what ``ufcmt calibrate`` does).
+
+    The measured frequencies are the prior's ``[[reference_mode]]`` entries; the spec's
+    ``mode_weights`` table (mode number -> weight) weights them.  Returns
+    ``(CalibrationResult, prior_path)``.
+    """
+    from mstmm.modelfile import load_model
+    spec = load_spec(spec_path)
+    prior_path = prior_path or spec["prior"]
+    if prior_path is None:
+        raise ModelError("no prior model: give one in [calibration] prior or --prior",
+                         source=str(spec_path), field="prior")
+    prior = load_model(prior_path)
+    test = [r["frequency_hz"] for r in prior.references.get("modes", [])]
+    if not test:
+        raise ModelError("no [[reference_mode]] entries to calibrate against",
+                         source=str(prior_path), field="reference_mode")
+    weights = np.ones(len(test))
+    for n, w in spec["mode_weights"].items():
+        if not 1 <= n <= len(test):
+            raise ModelError(f"mode_weights names mode {n}, but the prior has {len(test)} "
+                             "reference modes", source=str(spec_path), field="mode_weights")
+        weights[n - 1] = w
+    res = calibrate(prior, spec["params"], test, weights=weights,
+                    regularisation=spec["regularisation"],
+                    beam_elements=spec["beam_elements"], shapes=spec["shapes"])
+    return res, prior_path
+
+
 def write_calibrated(result: CalibrationResult, path, *, prior_path=None, spec_path=None):
     """Write the calibrated model with every changed parameter's provenance in its note."""
     from mstmm.modelfile import dump_model

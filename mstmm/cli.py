@@ -13,8 +13,6 @@ import logging
 import sys
 import time
 
-import numpy as np
-
 log = logging.getLogger("ufcmt")
 
 
@@ -108,24 +106,10 @@ def plot_modes(system, numbers, out_dir, fmax_hz) -> list:
 
 
 def _cmd_calibrate(args):
-    from mstmm.calibrate import calibrate, load_spec, write_calibrated
-    from mstmm.modelfile import load_model, package_file
+    from mstmm.calibrate import calibrate_spec, write_calibrated
+    from mstmm.modelfile import package_file
     spec_path = args.spec or package_file("ufcmt_calibration.toml")
-    spec = load_spec(spec_path)
-    prior_path = args.prior or spec["prior"]
-    prior = load_model(prior_path)
-    test = [r["frequency_hz"] for r in prior.references.get("modes", [])]
-    if not test:
-        raise ValueError(f"{prior_path}: no [[reference_mode]] entries to calibrate against")
-    weights = np.ones(len(test))
-    for n, w in spec["mode_weights"].items():
-        if not 1 <= n <= len(test):
-            raise ValueError(f"{spec_path}: mode_weights names mode {n}, but the prior "
-                             f"has {len(test)} reference modes")
-        weights[n - 1] = w
-    res = calibrate(prior, spec["params"], test, weights=weights,
-                    regularisation=spec["regularisation"],
-                    beam_elements=spec["beam_elements"], shapes=spec["shapes"])
+    res, prior_path = calibrate_spec(spec_path, args.prior)
     out = write_calibrated(res, args.output, prior_path=prior_path, spec_path=spec_path)
     if args.json:
         print(json.dumps({

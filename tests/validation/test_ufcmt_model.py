@@ -190,3 +190,23 @@ def test_regression_golden_frequencies(ufcmt):
     assert f.size == g.size
     # 1e-6: the roots are refined to ~1e-10; the margin absorbs BLAS differences
     np.testing.assert_allclose(f, g, rtol=1e-6)
+
+
+def test_bundled_model_is_the_calibration_output(tmp_path, ufcmt):
+    """The issue's "reproducible from the prior by one command": rerun what
+    ``ufcmt calibrate --spec mstmm/models/ufcmt_calibration.toml -o ...`` runs and compare
+    it with the bundled file.  rtol 1e-4 on the fitted factors' effect: the fit stops on
+    the optimiser's step tolerance (1e-8 in log factors), and a different BLAS could move
+    that stop slightly; a stale bundled model (prior or spec edited, not regenerated)
+    differs by percent."""
+    from mstmm.calibrate import calibrate_spec, write_calibrated
+    from mstmm.global_form import GlobalModel
+    from mstmm.modelfile import package_file
+    res, prior = calibrate_spec(package_file("ufcmt_calibration.toml"))
+    out = write_calibrated(res, tmp_path / "ufcmt.toml", prior_path=prior)
+    system, _, _ = ufcmt
+    f_new = GlobalModel(load_model(out), beam_elements=6).frequencies_hz()
+    f_old = GlobalModel(system, beam_elements=6).frequencies_hz()
+    n = min(f_new.size, f_old.size, 24)
+    np.testing.assert_allclose(f_new[:n], f_old[:n], rtol=1e-4)
+    assert res.in_order and res.max_error_pct < 3.0
