@@ -392,11 +392,17 @@ def load_spec(path):
         except (KeyError, TypeError, ValueError) as err:
             raise ModelError(f"bad shape entry ({err})", element=f"shape {i + 1}",
                              source=str(path)) from None
+    try:
+        mode_weights = {int(k): float(v) for k, v in cal.get("mode_weights", {}).items()}
+    except (TypeError, ValueError, AttributeError) as err:
+        raise ModelError(f"mode_weights must map mode numbers to weights ({err})",
+                         element="[calibration]", field="mode_weights",
+                         source=str(path)) from None
     prior = cal.get("prior")
     return {"prior": (path.parent / prior) if prior else None, "shapes": shapes,
             "regularisation": float(cal.get("regularisation", 1e-3)),
             "beam_elements": int(cal.get("beam_elements", 10)),
-            "mode_weights": {int(k): float(v) for k, v in cal.get("mode_weights", {}).items()},
+            "mode_weights": mode_weights,
             "params": params}
 
 

@@ -84,6 +84,14 @@ def test_mode_weights_shift_the_compromise():
     assert abs(heavy.errors_pct[0]) > abs(plain.errors_pct[0])
 
 
+def test_bad_mode_weights_name_the_field(tmp_path):
+    spec = tmp_path / "spec.toml"
+    spec.write_text('[calibration]\nmode_weights = { ten = 2.0 }\n')
+    with pytest.raises(ModelError, match="mode_weights") as err:
+        load_spec(spec)
+    assert "spec.toml" in str(err.value)
+
+
 def test_bad_parameter_bounds():
     with pytest.raises(ModelError, match="lower"):
         Parameter("x", ((10, "k", 2),), 1.5, 2.0)
