@@ -76,6 +76,7 @@ class ModalResult:
     elapsed_s: float
     notes: list = field(default_factory=list)
     oracle_hz: Optional[np.ndarray] = None
+    evaluations: int = 0          # determinant evaluations of the search (one frequency each)
 
     @property
     def frequencies_hz(self) -> np.ndarray:
@@ -437,4 +438,4 @@ def natural_frequencies(system, fmax_hz: float, fmin_hz: float = 0.0, *,
         if r.multiplicity > 1:
             notes.append(f"repeated root x{r.multiplicity} at {r.frequency_hz:.6g} Hz")
     return ModalResult(system, roots, wmin / TWO_PI, fmax_hz, expected, ok, n,
-                       time.perf_counter() - t0, notes, oracle)
+                       time.perf_counter() - t0, notes, oracle, finder.evaluations)
