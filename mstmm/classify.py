@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from mstmm._blas import single_threaded
+
 AXES = {"x": "x", "y": "y", "z": "z", "rx": "x", "ry": "y", "rz": "z"}
 
 
@@ -38,8 +40,13 @@ def _name(system, eid):
     return f"{el.name} ({eid})" if el.name else f"element {eid}"
 
 
+@single_threaded
 def classify(shape, *, share: float = 0.6, most: int = 3) -> ModeClass:
     """Classify a :class:`~mstmm.modes.ModeShape` by its energy distribution.
+
+    Runs on one BLAS thread (:func:`mstmm._blas.single_threaded`): the strain energies of
+    beams are many tiny matrix products, which multi-threaded OpenBLAS slowed from
+    0.1-0.3 s to up to 5 s for the bundled model's 18 modes on a loaded machine.
 
     Parameters
     ----------
