@@ -20,6 +20,20 @@ GROUND = "ground"
 RIGID_KINDS = ("rigid", "lumped_mass", "flake")
 
 
+def plain(value):
+    """``value`` for a message: numpy scalars and arrays as Python numbers and lists.
+
+    numpy 2 writes a scalar's repr as ``np.float64(1.5)``, and lists show their items'
+    reprs, so ``f"{list(arr)}"`` reads ``[np.float64(1.5), ...]``; ``plain`` gives
+    ``[1.5, ...]``.
+    """
+    if isinstance(value, (np.ndarray, np.generic)):
+        return value.tolist()
+    if type(value) in (list, tuple):
+        return type(value)(plain(v) for v in value)
+    return value
+
+
 class ModelError(ValueError):
     """Invalid model input.  ``str()`` names the source file, element id and field."""
 
@@ -51,13 +65,14 @@ def _vec(value, n, eid, name, *, allow_inf=False) -> np.ndarray:
     try:
         arr = np.array(value, dtype=float).reshape(-1)
     except (TypeError, ValueError):
-        raise ModelError(f"must be a list of {n} numbers, got {value!r}",
+        raise ModelError(f"must be a list of {n} numbers, got {plain(value)!r}",
                          element=eid, field=name) from None
     if arr.shape != (n,):
         raise ModelError(f"must have {n} entries, got {arr.size}", element=eid, field=name)
     bad = np.isnan(arr) if allow_inf else ~np.isfinite(arr)
     if bad.any():
-        raise ModelError(f"must be finite numbers, got {list(arr)}", element=eid, field=name)
+        raise ModelError(f"must be finite numbers, got {arr.tolist()}", element=eid,
+                         field=name)
     arr.setflags(write=False)
     return arr
 
@@ -66,7 +81,8 @@ def _scalar(value, eid, name, *, positive=True, allow_zero=False) -> float:
     try:
         x = float(value)
     except (TypeError, ValueError):
-        raise ModelError(f"must be a number, got {value!r}", element=eid, field=name) from None
+        raise ModelError(f"must be a number, got {plain(value)!r}", element=eid,
+                         field=name) from None
     if not np.isfinite(x):
         raise ModelError(f"must be finite, got {x}", element=eid, field=name)
     if positive:
@@ -345,8 +361,8 @@ class Hinge:
             elif isinstance(v, (int, np.integer)) and not isinstance(v, bool):
                 ends.append(int(v))
             else:
-                raise ModelError(f"entries must be element ids or 'ground', got {v!r}",
-                                 element=eid, field="between")
+                raise ModelError("entries must be element ids or 'ground', "
+                                 f"got {plain(v)!r}", element=eid, field="between")
         if ends[0] == ends[1]:
             raise ModelError(f"joins {ends[0]!r} to itself", element=eid, field="between")
         object.__setattr__(self, "between", tuple(ends))
@@ -354,13 +370,14 @@ class Hinge:
         for name in ("k", "kr"):
             v = _vec(getattr(self, name), 3, eid, name, allow_inf=True)
             if (v <= 0).any():
-                raise ModelError(f"stiffnesses must be > 0 (inf for rigid), got {list(v)}",
+                raise ModelError(f"stiffnesses must be > 0 (inf for rigid), got {v.tolist()}",
                                  element=eid, field=name)
             object.__setattr__(self, name, v)
         for name in ("c", "cr"):
             v = _vec(getattr(self, name), 3, eid, name)
             if (v < 0).any():
-                raise ModelError(f"dampings must be >= 0, got {list(v)}", element=eid, field=name)
+                raise ModelError(f"dampings must be >= 0, got {v.tolist()}", element=eid,
+                                 field=name)
             object.__setattr__(self, name, v)
         object.__setattr__(self, "frame", check_rotation(self.frame, eid, "frame"))
 

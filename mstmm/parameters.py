@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mstmm.elements import Hinge, ModelError
+from mstmm.elements import Hinge, ModelError, plain
 
 __all__ = ["ParameterPath", "parse_parameter", "get_parameter", "set_parameter"]
 
@@ -119,7 +119,8 @@ def set_parameter(system, path, value: float):
     try:
         value = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"parameter {path.text!r}: value {value!r} is not a number") from None
+        raise ValueError(f"parameter {path.text!r}: value {plain(value)!r} "
+                         "is not a number") from None
     if np.isnan(value):
         raise ModelError("value is NaN", element=path.element, field=path.text)
     if path.index is not None:

@@ -29,6 +29,8 @@ import numpy as np
 from scipy.linalg import expm
 from scipy.signal import lfilter
 
+from mstmm.elements import plain
+
 __all__ = ["discretize_zoh", "discretize_foh", "simulate", "SimulationResult", "modal_pairs"]
 
 
@@ -50,7 +52,7 @@ def discretize_zoh(A, B, dt: float):
         ``int_0^dt e^(A s) ds B``  (ref. [1]).
     """
     if not (np.isfinite(dt) and dt > 0):
-        raise ValueError(f"step size must be finite and > 0, got {dt!r}")
+        raise ValueError(f"step size must be finite and > 0, got {plain(dt)!r}")
     A = np.asarray(A, float)
     B = np.asarray(B, float)
     n, p = B.shape
@@ -73,7 +75,7 @@ def discretize_foh(A, B, dt: float):
         construction).
     """
     if not (np.isfinite(dt) and dt > 0):
-        raise ValueError(f"step size must be finite and > 0, got {dt!r}")
+        raise ValueError(f"step size must be finite and > 0, got {plain(dt)!r}")
     A = np.asarray(A, float)
     B = np.asarray(B, float)
     n, p = B.shape
@@ -216,7 +218,7 @@ def simulate(ss, dt: float, u, *, outputs=None, feedthrough: str = "current",
     if feedthrough not in ("current", "previous"):
         raise ValueError(f"feedthrough must be 'current' or 'previous', got {feedthrough!r}")
     if not (np.isfinite(dt) and dt > 0):
-        raise ValueError(f"dt must be finite and > 0, got {dt!r}")
+        raise ValueError(f"dt must be finite and > 0, got {plain(dt)!r}")
     u = np.asarray(u, float)
     if u.ndim == 1:
         u = u[:, None]

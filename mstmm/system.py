@@ -167,8 +167,8 @@ class System:
                     which = self._beam_end(body, h.at)
                     if which is None:
                         raise ModelError(
-                            f"hinge location {list(h.at)} is not an end of beam {end} "
-                            f"(start {list(body.start)}, end {list(body.end)})",
+                            f"hinge location {h.at.tolist()} is not an end of beam {end} "
+                            f"(start {body.start.tolist()}, end {body.end.tolist()})",
                             element=h.id, field="at")
                     key = (end, which)
                     if key in ends_used:
@@ -187,7 +187,7 @@ class System:
                                  element=f"point '{p.name}'", field="body")
             b = ids[p.body]
             if isinstance(b, Beam) and self.beam_coordinate(b, p.at) is None:
-                raise ModelError(f"{list(p.at)} is not on the axis of beam {b.id}",
+                raise ModelError(f"{p.at.tolist()} is not on the axis of beam {b.id}",
                                  element=f"point '{p.name}'", field="at")
         chan = set()
         for i in self.inputs:
