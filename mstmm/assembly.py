@@ -142,11 +142,12 @@ class Assembler:
         return s * self._eq_cols
 
     def row_scales(self) -> np.ndarray:
-        """Physical scale of every equation: the root's 12 rows, then 6 per geometric
+        """Physical scale of every equation: 12 rows per root, then 6 per geometric
         equation (position, rotation)."""
         comp = self._scales()
-        n_geo = (self.topo.n_rows - 12) // 6
-        return np.concatenate([comp] + [comp[:6]] * n_geo + [comp] * (self.n_extra // 12)) \
+        n_roots = len(self.topo.roots)
+        n_geo = (self.topo.n_rows - 12 * n_roots) // 6
+        return np.concatenate([comp] * n_roots + [comp[:6]] * n_geo + [comp] * (self.n_extra // 12)) \
             / self._eq_rows
 
     def equilibrate(self, omega_samples, iterations: int = 12) -> None:
@@ -252,10 +253,12 @@ class Assembler:
                 for H, T in zip(Hs[1:], T_in[1:]):
                     geo_rows.append(Hs[0] @ T_in[0] - H @ T)
             outputs[eid] = T_out
-        T_root = outputs.pop(topo.root)
-        E_root = np.zeros((12, ncol))
-        E_root[:, :self.n] = self._leaf[0]
-        blocks = [T_root - E_root] + geo_rows + split_rows
+        blocks = []
+        for b_index, r in enumerate(topo.roots):      # the root boundaries lead Z_all
+            E_root = np.zeros((12, ncol))
+            E_root[:, :self.n] = self._leaf[b_index]
+            blocks.append(outputs.pop(r) - E_root)
+        blocks += geo_rows + split_rows
         rows = np.concatenate(blocks, axis=1) if len(blocks) > 1 else blocks[0]
         if rows.dtype != dtype:
             rows = rows.astype(dtype)

@@ -1,21 +1,40 @@
-"""Natural frequencies from the characteristic equation ``det(U_bar(omega)) = 0`` (eq. 16).
+"""Natural frequencies from the characteristic equation ``det A(omega) = 0`` (eq. 16).
 
-The search never silently misses a mode:
+``A`` is the sparse characteristic matrix with every connection state kept as an
+unknown (:mod:`mstmm.expanded`): ``det A = +-det U_bar`` of eq. 15, but without the
+products of transfer matrices that make ``det U_bar`` noisy on deep trees.
 
-1. *Bracket* on a frequency grid with a well-conditioned criterion: the sign of the
-   determinant of the row- and column-scaled ``U_bar`` (:meth:`Assembler.scaled_matrix`).
-2. *Refine* every sign change, all brackets at once, by Illinois false position on the
-   scaled determinant (analytic inside a bracket) to ``rtol`` (default 1e-12).
-3. *Look twice* where no sign change shows: every local dip of ``log|det|`` is
-   re-scanned finely, which resolves near-coincident pairs; if no sign change appears
-   there the smallest singular value is minimised, and a minimum at zero is a root of
-   even multiplicity (repeated roots of symmetric systems do not change the sign).
-4. *Count* every root's multiplicity as the number of vanishing singular values.
-5. *Verify* the count against the independent global formulation
-   (:mod:`mstmm.global_form`: exact for rigid bodies and hinges, a converged FE estimate
-   for beams).  A shortfall triggers a denser search and then a search seeded at the
-   oracle's frequencies; whatever remains is reported in :attr:`ModalResult.verified`
-   and :attr:`ModalResult.notes`, never hidden.
+The search never silently misses a mode.
+
+*Seeded path* (the default; a handful of evaluations per mode)
+
+1. The independent global formulation (:mod:`mstmm.global_form`) gives every eigenvalue
+   in the band; near-equal ones (closer than 1e-6) form clusters.
+2. The band is cut into one bracket per cluster at the geometric means between
+   neighbours.  ``det`` is evaluated at the band edges, the cut points and just below and
+   above every seed, all in one pass.
+3. Checks: in every bracket the sign changes exactly once for a cluster of odd size
+   (never for an even one), so also the same sign on both sides of every gap and at the
+   band edges; the count then equals the global count.  An even cluster must show that
+   many vanishing singular values at the minimum of the smallest singular value.
+4. All brackets are refined together (Anderson-Bjorck false position, batched).
+5. Where the oracle is not exact (beams: a finite-element estimate) or on request, an
+   *argument-principle count* of the roots of ``det A`` inside a contour around every
+   bracket (complex frequency) must equal the cluster size: this also sees an even number
+   of extra roots that sign tests cannot.
+
+*Full search* (whenever any check fails, or without an oracle): a sign scan on a grid
+with re-scans of every local dip of ``log|det|`` (continuous: the scaling is constant),
+minimisation of the smallest singular value where a dip shows no sign change (even
+roots), multiplicities from vanishing singular values, and the count compared with the
+oracle; a shortfall triggers a denser scan and then searches around every oracle
+frequency.  What remains is reported in :attr:`ModalResult.verified` and
+:attr:`ModalResult.notes`, never hidden.
+
+Accuracy: the sign of ``det A`` changes exactly once within +-3e-13 (relative) of every
+simple root of the bundled models, clean to the 5e-15 sampling step
+(``benchmarks/bench_conditioning.py``; the condensed ``det U_bar`` was noisy to ~1e-10
+on the UFCMT).  The default ``rtol = 1e-12`` leaves a margin of 100 over that.
 """
 
 from __future__ import annotations
@@ -26,14 +45,18 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
-
-from mstmm._blas import single_threaded
-import scipy.linalg
 from scipy.optimize import minimize_scalar
 
-from mstmm.assembly import Assembler, beam_segments_for
+from mstmm._blas import single_threaded
+from mstmm.assembly import beam_segments_for
+from mstmm.expanded import ExpandedMatrix
 
 TWO_PI = 2.0 * np.pi
+
+#: Oracle eigenvalues closer than this (relative) form one cluster (a repeated root).
+CLUSTER_RTOL = 1e-6
+#: Default relative tolerance of the refined roots (see the module docstring).
+DEFAULT_RTOL = 1e-12
 
 
 @dataclass(frozen=True)
@@ -42,8 +65,8 @@ class Root:
 
     omega: float          # [rad/s]
     multiplicity: int
-    sigma_min: float      # smallest singular value of the scaled U_bar at the root
-    how: str              # "sign change", "dip re-scan", "minimum", "oracle seed"
+    sigma_min: float      # smallest singular value (scaled) at the root; nan if not computed
+    how: str              # "seeded", "sign change", "dip re-scan", "minimum", "oracle seed"
 
     @property
     def frequency_hz(self) -> float:
@@ -63,7 +86,16 @@ class ModalResult:
     expected_count : int or None
         Modes in the band by the independent global formulation.
     verified : bool
-        The count matches the independent estimate.
+        The count matches the independent estimate (and, where it ran, the
+        argument-principle count).
+    evaluations : int
+        Real determinant evaluations of the search (one frequency each).
+    count_evaluations : int
+        Complex determinant evaluations of the argument-principle count.
+    rigid_body_modes : int
+        Zero-frequency modes left out of the band (6 per free-floating part).
+    path : str
+        ``"seeded"`` or ``"full search"``.
     """
 
     system: object
@@ -76,7 +108,11 @@ class ModalResult:
     elapsed_s: float
     notes: list = field(default_factory=list)
     oracle_hz: Optional[np.ndarray] = None
-    evaluations: int = 0          # determinant evaluations of the search (one frequency each)
+    evaluations: int = 0
+    count_evaluations: int = 0
+    argument_count: Optional[int] = None
+    rigid_body_modes: int = 0
+    path: str = "seeded"
 
     @property
     def frequencies_hz(self) -> np.ndarray:
@@ -103,78 +139,46 @@ class ModalResult:
         return int(sum(r.multiplicity for r in self.roots))
 
 
+class SeedFailure(Exception):
+    """A no-miss check of the seeded path failed (the message says which)."""
+
+
 class RootFinder:
-    """Root search on the scaled reduced transfer matrix of one system."""
+    """Root search on the sparse characteristic matrix of one system."""
 
-    def __init__(self, system, rtol: float = 1e-12):
+    def __init__(self, system, wmax: float, rtol: float = DEFAULT_RTOL,
+                 wmin: Optional[float] = None):
         self.system = system
-        self.asm = Assembler(system)
+        self.ex = ExpandedMatrix(system, segments=beam_segments_for(system, wmax))
+        # one constant balancing for the band (continuous log|det|, comparable singular
+        # values for the multiplicity tests)
+        self.ex.equilibrate(np.geomspace(wmin or 1e-3 * wmax, wmax, 7))
         self.rtol = rtol
-        self.evaluations = 0
-        self._edges = None
-        self._eq = {}
-        self._seg = None
+        self.count_evaluations = 0
 
-    # band-wise scaling -------------------------------------------------------------
-    def set_band(self, wmin, wmax, ratio: float = 2.0):
-        """Split [wmin, wmax] into segments of frequency ratio ``ratio``; each gets its
-        own constant Ruiz equilibration (one scaling for a wide band leaves the low end
-        badly conditioned: seen cond 5e17 at 4 Hz with a 1.2 kHz band).  Positive
-        diagonal scalings never change the sign of ``det``, so brackets that straddle
-        segments stay valid; each refinement uses one segment's scaling throughout."""
-        self.asm = Assembler(self.system, segments=beam_segments_for(self.system, wmax))
-        n = max(1, int(np.ceil(np.log(wmax / wmin) / np.log(ratio))))
-        self._edges = np.geomspace(wmin, wmax, n + 1)
-        self._eq = {}
-        self._seg = None
-
-    def _segment(self, w) -> int:
-        if self._edges is None:
-            return -1
-        return int(np.clip(np.searchsorted(self._edges, w) - 1, 0, self._edges.size - 2))
-
-    def _use(self, seg: int):
-        if seg == self._seg or seg < 0:
-            return
-        if seg not in self._eq:
-            lo, hi = self._edges[seg], self._edges[seg + 1]
-            self.asm.equilibrate(np.linspace(lo, hi, 5))
-            self._eq[seg] = (self.asm._eq_rows.copy(), self.asm._eq_cols.copy())
-        self.asm._eq_rows, self.asm._eq_cols = self._eq[seg]
-        self._seg = seg
-
-    def _scaled(self, w: np.ndarray) -> np.ndarray:
-        """Scaled matrices on a grid, each frequency with its segment's scaling."""
-        out = np.empty((w.size, self.asm.n, self.asm.n))
-        segs = np.array([self._segment(x) for x in w])
-        for seg in np.unique(segs):
-            idx = np.nonzero(segs == seg)[0]
-            self._use(seg)
-            out[idx] = self.asm.scaled_matrix(w[idx])
-        return out
+    @property
+    def evaluations(self) -> int:
+        return self.ex.evaluations
 
     # scalar criteria -------------------------------------------------------------
+    def det_many(self, w):
+        return self.ex.slogdet_many(np.asarray(w, dtype=float))
+
     def _svals(self, w):
-        if self._seg is None:
-            self._use(self._segment(w))
-        S = self.asm.scaled_matrix(np.array([w]))[0]
-        self.evaluations += 1
-        sign, _ = np.linalg.slogdet(S)
-        return sign, scipy.linalg.svd(S, compute_uv=False, check_finite=False)
+        return self.ex.svals(float(w))
 
     def sigma_min(self, w) -> float:
-        return float(self._svals(w)[1][-1])
+        return float(self._svals(w)[-1])
 
     def multiplicity(self, w, delta: float = 1e-6) -> tuple:
-        """Number of singular values that vanish at ``w``, and the smallest one.
+        """Number of singular values that vanish at ``w``, and the smallest (relative).
 
         A singular value *vanishes* when it is at least 100 times smaller at ``w`` than the
-        smallest singular value at ``w (1 +- delta)`` -- a scale-free test: at a root
-        refined to 1e-12 the null directions shrink by ~1e6, the others do not.
+        smallest singular value at ``w (1 +- delta)``: a scale-free test.
         """
-        _, s0 = self._svals(w)
-        _, s_lo = self._svals(w * (1 - delta))
-        _, s_hi = self._svals(w * (1 + delta))
+        s0 = self._svals(w)
+        s_lo = self._svals(w * (1 - delta))
+        s_hi = self._svals(w * (1 + delta))
         away = min(s_lo[-1], s_hi[-1])
         if away < 100 * np.finfo(float).eps * s0[0]:      # numerically singular around
             return 0, float(s0[-1] / s0[0])
@@ -191,7 +195,6 @@ class RootFinder:
             kr = (f[3] - f[2]) / h
             if not (kl < 0 < kr):
                 break
-            # left line f1 + kl (t - x1), right line f2 + kr (t - x2)
             t = (f[2] - f[1] + kl * xs[1] - kr * xs[2]) / (kl - kr)
             step = abs(t - x)
             x = float(t)
@@ -200,46 +203,40 @@ class RootFinder:
             h = max(min(h, 100 * step), 1e-11 * x)
         return x
 
-    # searches --------------------------------------------------------------------
-    def _det_batch(self, w, segs):
-        """sign(det) and log|det| of the scaled matrix at ``w``, each with the scaling
-        of the segment ``segs[k]`` (one segment per bracket keeps a bracket's function
-        continuous)."""
-        sign = np.empty(w.size)
-        logd = np.empty(w.size)
-        for seg in np.unique(segs):
-            k = np.nonzero(segs == seg)[0]
-            self._use(int(seg))
-            sign[k], logd[k] = np.linalg.slogdet(self.asm.scaled_matrix(w[k]))
-        self.evaluations += w.size
-        return sign, logd
+    def minimum(self, a, b, how="minimum"):
+        """A root of even multiplicity in ``[a, b]`` as the minimum of ``sigma_min``
+        (sign tests cannot see it); ``None`` if the minimum is not a root."""
+        res = minimize_scalar(self.sigma_min, bounds=(a, b), method="bounded",
+                              options={"xatol": 1e-13 * b, "maxiter": 500})
+        m, smin = self.multiplicity(res.x)
+        if m < 1:
+            return None
+        x = self._vfit(float(res.x))
+        m2, smin2 = self.multiplicity(x)
+        if m2 < 1 or smin2 > smin:      # the V-fit must not walk off the root
+            x, m2, smin2 = float(res.x), m, smin
+        return Root(x, m2, smin2, how)
 
-    def _svals_batch(self, w, segs):
-        out = np.empty((w.size, self.asm.n))
-        for seg in np.unique(segs):
-            k = np.nonzero(segs == seg)[0]
-            self._use(int(seg))
-            out[k] = np.linalg.svd(self.asm.scaled_matrix(w[k]), compute_uv=False)
-        self.evaluations += w.size
-        return out
+    # refinement ------------------------------------------------------------------
+    def refine(self, a, b, sa, la, sb, lb, maxiter: int = 100) -> np.ndarray:
+        """Refine sign-change brackets ``[a, b]`` together to ``rtol``.
 
-    def _refine_many(self, a, b, how, maxiter: int = 100) -> list:
-        """Refine all sign-change brackets at once (Illinois false position on the scaled
-        determinant, batched over brackets), then test every multiplicity in one batch.
+        Anderson-Bjorck false position on ``g = sign det exp(log|det| - log|det(a)|)``
+        (analytic in a bracket: the scaling is constant), batched over brackets; a step
+        outside its bracket is replaced by bisection, and once an iterate has converged
+        from one side the next one steps just across it (0.4 rtol) to close the bracket.
 
-        ``g(w) = sign(det) exp(log|det| - log|det(a)|)`` is analytic inside a bracket, so
-        the iteration converges superlinearly to ``rtol``; brackets that stall are
-        bisected.
+        Returns
+        -------
+        ndarray : the roots [rad/s]
         """
+        a = np.asarray(a, float).copy()
+        b = np.asarray(b, float).copy()
         if a.size == 0:
-            return []
-        a, b = a.astype(float).copy(), b.astype(float).copy()
-        segs = np.array([self._segment(0.5 * (x + y)) for x, y in zip(a, b)])
-        sa, la = self._det_batch(a, segs)
-        sb, lb = self._det_batch(b, segs)
-        ref = la.copy()
-        fa = sa * np.exp(la - ref)
-        fb = sb * np.exp(np.clip(lb - ref, -700, 700))
+            return a
+        ref = np.asarray(la, float).copy()
+        fa = np.asarray(sa, float) * 1.0
+        fb = np.asarray(sb, float) * np.exp(np.clip(np.asarray(lb) - ref, -700, 700))
         done = np.zeros(a.size, bool)
         for _ in range(maxiter):
             live = ~done
@@ -247,90 +244,122 @@ class RootFinder:
                 break
             with np.errstate(divide="ignore", invalid="ignore"):
                 c = b - fb * (b - a) / (fb - fa)
+                # a wide bracket whose |det| differs by more than e^8 between its ends:
+                # the secant would crawl from one end (det ~ omega^12 near rigid-body
+                # roots), bisect
+                steep = (np.abs(np.log(np.abs(fa)) - np.log(np.abs(fb))) > 8.0) \
+                    & (np.abs(b - a) > 1e-3 * np.abs(b))
+            c[steep] = 0.5 * (a[steep] + b[steep])
             lo, hi = np.minimum(a, b), np.maximum(a, b)
+            # converged from one side: step just across to close the bracket (one
+            # evaluation instead of false position's slow approach from the far end)
+            step = 0.4 * self.rtol * np.abs(b)
+            tiny = np.isfinite(c) & (np.abs(c - b) < step) & (np.abs(a - b) > 2 * step)
+            c[tiny] = b[tiny] + np.copysign(step[tiny], a[tiny] - b[tiny])
             bad = ~np.isfinite(c) | (c <= lo) | (c >= hi)
             c[bad] = 0.5 * (a[bad] + b[bad])
-            sc, lc = self._det_batch(c[live], segs[live])
+            sc, lc = self.det_many(c[live])
             fc = np.zeros(a.size)
             fc[live] = sc * np.exp(np.clip(lc - ref[live], -700, 700))
             flip = live & (fc * fb < 0)
             keep = live & ~flip
             a[flip], fa[flip] = b[flip], fb[flip]
-            fa[keep] *= 0.5                                   # Illinois step
+            with np.errstate(divide="ignore", invalid="ignore"):
+                m = 1.0 - fc / fb                            # Anderson-Bjorck factor
+            m = np.where(np.isfinite(m) & (m > 0), m, 0.5)
+            fa[keep] *= m[keep]
             b[live], fb[live] = c[live], fc[live]
             done |= live & ((np.abs(b - a) <= self.rtol * np.abs(b)) | (fc == 0))
-        w = b
-        d = 1e-6
-        s0 = self._svals_batch(w, segs)
-        s_lo = self._svals_batch(w * (1 - d), segs)
-        s_hi = self._svals_batch(w * (1 + d), segs)
-        roots = []
-        for k in range(w.size):
-            away = min(s_lo[k, -1], s_hi[k, -1])
-            m = int(np.sum(s0[k] < 1e-2 * away)) \
-                if away >= 100 * np.finfo(float).eps * s0[k, 0] else 0
-            roots.append(Root(float(w[k]), max(m, 1), float(s0[k, -1] / s0[k, 0]), how))
-        return roots
+        return b
 
-    def scan(self, w):
-        """Scaled determinant sign and log-magnitude on a grid (batched)."""
-        sign = np.empty(w.size)
-        logd = np.empty(w.size)
-        for i in range(0, w.size, 256):
-            s, l = np.linalg.slogdet(self._scaled(w[i:i + 256]))
-            sign[i:i + 256], logd[i:i + 256] = s, l
-        self.evaluations += w.size
-        return sign, logd
-
+    # the full search ---------------------------------------------------------------
     def search_interval(self, a, b, n, how="sign change", depth=0):
         """All roots in [a, b] using ``n`` grid points, with dip re-scans."""
         w = np.linspace(a, b, n)
-        sign, logd = self.scan(w)
+        sign, logd = self.det_many(w)
         roots = []
-        changes = set()
         for i in np.nonzero(sign == 0)[0]:
             m, smin = self.multiplicity(w[i])
             roots.append(Root(w[i], max(m, 1), smin, how))
         idx = np.nonzero(sign[:-1] * sign[1:] < 0)[0]
-        roots += self._refine_many(w[idx], w[idx + 1], how)
-        changes.update(idx.tolist())
-        changes.update((idx + 1).tolist())
+        x = self.refine(w[idx], w[idx + 1], sign[idx], logd[idx], sign[idx + 1],
+                        logd[idx + 1])
+        for xi in x:
+            m, smin = self.multiplicity(xi)
+            roots.append(Root(float(xi), max(m, 1), smin, how))
         # dips of log|det| with no sign change beside them: hidden pairs or even roots
         for i in range(1, n - 1):
             if not (logd[i] < logd[i - 1] and logd[i] < logd[i + 1]):
                 continue
             if sign[i - 1] * sign[i] < 0 or sign[i] * sign[i + 1] < 0:
                 continue
-            roots += self._dip(w[i - 1], w[i + 1], depth)
+            if depth < 2:
+                sub = self.search_interval(w[i - 1], w[i + 1], 33, how="dip re-scan",
+                                           depth=depth + 1)
+                if sub:
+                    roots += sub
+                    continue
+            r = self.minimum(w[i - 1], w[i + 1])
+            if r is not None:
+                roots.append(r)
         return roots
 
-    def _dip(self, a, b, depth):
-        seg = self._segment(0.5 * (a + b))
-        if depth < 2:
-            sub = self.search_interval(a, b, 33, how="dip re-scan", depth=depth + 1)
-            if sub:
-                return sub
-        self._use(seg)
-        res = minimize_scalar(self.sigma_min, bounds=(a, b), method="bounded",
-                              options={"xatol": 1e-13 * b, "maxiter": 500})
-        m, smin = self.multiplicity(res.x)
-        if m < 1:
-            return []
-        x = self._vfit(float(res.x))
-        m2, smin2 = self.multiplicity(x)
-        if m2 < 1 or smin2 > smin:      # the V-fit must not walk off the root
-            x, m2, smin2 = float(res.x), m, smin
-        return [Root(x, m2, smin2, "minimum")]
+    # the argument-principle count --------------------------------------------------
+    def argument_counts(self, cuts, heights, max_depth: int = 40) -> np.ndarray:
+        """Number of roots of ``det A`` inside the contour over each bracket.
+
+        The contour of bracket ``i`` runs from ``cuts[i+1]`` (real) up to
+        ``cuts[i+1] + 1j heights[i+1]``, straight to ``cuts[i] + 1j heights[i]`` and down
+        to ``cuts[i]``; with ``det A(conj w) = conj det A(w)`` the closed contour through
+        the mirror image winds ``Delta arg / pi`` times (the argument principle: ``det A``
+        is entire in ``omega``).  Each segment is subdivided until the phase moves by less
+        than pi/4 between samples.
+
+        Returns
+        -------
+        ndarray of float, shape (len(cuts) - 1,) : ``Delta arg / pi`` (integers when
+        resolved).
+        """
+        cache = {}
+
+        def value(z):
+            key = (z.real, z.imag)
+            if key not in cache:
+                arg = float(z.real) if z.imag == 0.0 else complex(z)
+                sgn, logd = self.ex.slogdet(arg)
+                self.ex.evaluations -= 1          # counted as a count evaluation instead
+                self.count_evaluations += 1
+                cache[key] = (complex(sgn), logd)
+            return cache[key]
+
+        def darg(z0, z1, depth=0):
+            (p0, l0), (p1, l1) = value(z0), value(z1)
+            if p0 == 0 or p1 == 0:
+                raise SeedFailure(f"det A vanishes on the counting contour near "
+                                  f"{abs(z0) / TWO_PI:.6g} Hz")
+            d = float(np.angle(p1 / p0))
+            # resolved: the phase moves by less than pi/4 and |det| by less than e
+            if abs(d) < np.pi / 4 and abs(l1 - l0) < 1.0:
+                return d
+            if depth >= max_depth:
+                raise SeedFailure("argument-principle count did not resolve the phase "
+                                  f"near {abs(z0) / TWO_PI:.6g} Hz")
+            zm = 0.5 * (z0 + z1)
+            return darg(z0, zm, depth + 1) + darg(zm, z1, depth + 1)
+
+        cuts = np.asarray(cuts, float)
+        heights = np.asarray(heights, float)
+        vert = [darg(complex(x, 0.0), complex(x, h)) for x, h in zip(cuts, heights)]
+        out = np.empty(cuts.size - 1)
+        for i in range(cuts.size - 1):
+            top = darg(complex(cuts[i + 1], heights[i + 1]), complex(cuts[i], heights[i]))
+            out[i] = (vert[i + 1] + top - vert[i]) / np.pi
+        return out
 
 
 def _merge(roots, rel=1e-6):
-    """Merge roots found more than once.
-
-    Roots closer than ``rel`` are below what the multiplicity test (``delta = 1e-6``)
-    resolves; where round-off makes ``det`` cross zero several times inside that band
-    (weakly coupled systems, seen 1.2e-7 apart) the crossings are one root, placed at
-    their mean, with the largest multiplicity seen.
-    """
+    """Merge roots found more than once (closer than ``rel``: below what the
+    multiplicity test resolves), keeping the largest multiplicity seen."""
     roots = sorted(roots, key=lambda r: r.omega)
     groups = []
     for r in roots:
@@ -349,86 +378,213 @@ def _merge(roots, rel=1e-6):
     return out
 
 
+def clusters(omegas, rel: float = CLUSTER_RTOL):
+    """Group sorted eigenvalues closer than ``rel`` (relative): ``[(centre, size), ...]``."""
+    out = []
+    for w in np.sort(np.asarray(omegas, float)):
+        if out and w - out[-1][-1] <= rel * w:
+            out[-1].append(w)
+        else:
+            out.append([w])
+    return [(float(np.mean(g)), len(g)) for g in out]
+
+
+def seeded_search(finder: RootFinder, oracle_w, wmin: float, wmax: float, *,
+                  probe: float = 1e-6, count: bool = False) -> list:
+    """All roots in ``(wmin, wmax]`` from the oracle's eigenvalues ``oracle_w`` [rad/s].
+
+    Raises :class:`SeedFailure` naming the check that failed (the caller then runs the
+    full search).  ``count``: also require the argument-principle count of every bracket
+    to equal its cluster size.
+    """
+    cl = clusters([w for w in oracle_w if wmin < w <= wmax])
+    for w in oracle_w:                    # a mode at an edge may lie on either side
+        if min(abs(w - wmin), abs(w - wmax)) <= 10 * probe * w:
+            raise SeedFailure(f"an oracle mode ({w / TWO_PI:.6g} Hz) lies on a band edge")
+    if not cl:
+        s, _ = finder.det_many([wmin, wmax])
+        if s[0] * s[1] <= 0:
+            raise SeedFailure("no oracle mode in the band, but det changes sign")
+        if count:
+            c = finder.argument_counts([wmin, wmax], [0.5 * wmin, 0.25 * (wmax - wmin)])
+            if abs(c[0]) > 0.25:
+                raise SeedFailure(f"no oracle mode, argument count {c[0]:.3g}")
+        return []
+    centres = np.array([c for c, _ in cl])
+    sizes = np.array([m for _, m in cl])
+    cuts = np.concatenate([[wmin], np.sqrt(centres[:-1] * centres[1:]), [wmax]])
+    # probes just below and above every seed (inside its bracket)
+    room = np.minimum(centres - cuts[:-1], cuts[1:] - centres) / centres
+    d = np.minimum(probe, 0.25 * room)
+    lo, hi = centres * (1 - d), centres * (1 + d)
+    pts = np.concatenate([cuts, lo, hi])
+    s, l = finder.det_many(pts)
+    if np.any(s == 0):
+        raise SeedFailure("det vanishes exactly at a probe point")
+    nc = cuts.size
+    sc, lc = s[:nc], l[:nc]
+    slo, llo = s[nc:nc + centres.size], l[nc:nc + centres.size]
+    shi, lhi = s[nc + centres.size:], l[nc + centres.size:]
+    brackets = []
+    odd = []
+    roots = []
+    for i, (w0, m) in enumerate(cl):
+        seq = [sc[i], slo[i], shi[i], sc[i + 1]]
+        changes = [k for k in range(3) if seq[k] * seq[k + 1] < 0]
+        if m % 2 == 1:
+            if len(changes) != 1:
+                raise SeedFailure(f"bracket {i + 1} ({w0 / TWO_PI:.6g} Hz, {m} oracle "
+                                  f"mode(s)): {len(changes)} sign changes, expected 1")
+            k = changes[0]
+            xs = [cuts[i], lo[i], hi[i], cuts[i + 1]]
+            ss = [sc[i], slo[i], shi[i], sc[i + 1]]
+            ls = [lc[i], llo[i], lhi[i], lc[i + 1]]
+            brackets.append([xs[k], xs[k + 1], ss[k], ss[k + 1], ls[k], ls[k + 1]])
+            odd.append((i, m))
+        else:
+            if changes:
+                raise SeedFailure(f"bracket {i + 1} ({w0 / TWO_PI:.6g} Hz, {m} oracle "
+                                  f"modes): {len(changes)} sign changes, expected none")
+            # start at the seed: the V-fit of sigma_min converges in a pass or two
+            x = finder._vfit(float(w0))
+            mult, smin = finder.multiplicity(x)
+            r = Root(x, mult, smin, "seeded minimum") if mult == m \
+                else finder.minimum(max(cuts[i], w0 * (1 - 1e-3)),
+                                    min(cuts[i + 1], w0 * (1 + 1e-3)), how="seeded minimum")
+            if r is None or r.multiplicity != m:
+                got = 0 if r is None else r.multiplicity
+                raise SeedFailure(f"bracket {i + 1} ({w0 / TWO_PI:.6g} Hz): {got} "
+                                  f"vanishing singular values, the oracle has {m} modes")
+            roots.append((i, r))
+    _narrow(finder, brackets, centres[[i for i, _ in odd]])
+    a, b, sa, sb, la, lb = (np.array(v) for v in zip(*brackets)) if brackets \
+        else ([],) * 6
+    x = finder.refine(a, b, sa, la, sb, lb)
+    for (i, m), xi in zip(odd, x):
+        roots.append((i, Root(float(xi), m, np.nan, "seeded")))
+    if count:
+        heights = 0.5 * np.minimum(np.diff(cuts)[:-1], np.diff(cuts)[1:]) \
+            if cuts.size > 2 else np.array([])
+        h = np.concatenate([[0.5 * min(cuts[1] - cuts[0], cuts[0])], heights,
+                            [0.5 * (cuts[-1] - cuts[-2])]])
+        got = finder.argument_counts(cuts, h)
+        for i, (w0, m) in enumerate(cl):
+            if abs(got[i] - m) > 0.25:
+                raise SeedFailure(f"bracket {i + 1} ({w0 / TWO_PI:.6g} Hz): the argument "
+                                  f"principle counts {got[i]:.3g} roots, the oracle {m}")
+    roots.sort(key=lambda t: t[0])
+    return [r for _, r in roots]
+
+
+def _narrow(finder, brackets, seeds, steps=(1e-4, 1e-2)):
+    """Where a root lies outside the probes (an oracle off by more than the probe,
+    e.g. a beam's FE estimate), narrow its bracket with probes at ``seed (1 -+ step)``
+    (one batch for all such brackets) before refinement."""
+    pts, owner = [], []
+    for j, (br, c) in enumerate(zip(brackets, seeds)):
+        if br[1] - br[0] <= 2.1e-6 * c:
+            continue
+        for st in steps:
+            for x in (c * (1 - st), c * (1 + st)):
+                if br[0] < x < br[1]:
+                    pts.append(x)
+                    owner.append(j)
+    if not pts:
+        return
+    s, l = finder.det_many(pts)
+    for j in sorted(set(owner)):
+        xs = [brackets[j][0]] + [p for p, o in zip(pts, owner) if o == j] + [brackets[j][1]]
+        ss = [brackets[j][2]] + [v for v, o in zip(s, owner) if o == j] + [brackets[j][3]]
+        ls = [brackets[j][4]] + [v for v, o in zip(l, owner) if o == j] + [brackets[j][5]]
+        order = np.argsort(xs)
+        xs, ss, ls = (np.asarray(v)[order] for v in (xs, ss, ls))
+        ch = np.nonzero(ss[:-1] * ss[1:] < 0)[0]
+        if ch.size != 1:
+            raise SeedFailure(f"the bracket near {seeds[j] / TWO_PI:.6g} Hz has {ch.size} "
+                              "sign changes between its probes, expected 1")
+        k = int(ch[0])
+        brackets[j] = [xs[k], xs[k + 1], ss[k], ss[k + 1], ls[k], ls[k + 1]]
+
+
 @single_threaded
 def natural_frequencies(system, fmax_hz: float, fmin_hz: float = 0.0, *,
                         grid_points: Optional[int] = None, verify: bool = True,
-                        rtol: float = 1e-12, beam_elements: int = 24) -> ModalResult:
+                        rtol: float = DEFAULT_RTOL, beam_elements: int = 24,
+                        count: str = "auto", seeded: bool = True) -> ModalResult:
     """Natural frequencies of ``system`` in ``(fmin_hz, fmax_hz]``.
 
     Parameters
     ----------
     fmax_hz, fmin_hz : float  [Hz]
-        Band.  Zero-frequency (rigid-body) modes of ungrounded systems are not roots of
-        eq. 16 searched here; ``fmin_hz`` is raised to a small positive value.
+        Band.  Zero-frequency (rigid-body) modes of free-floating parts are not roots
+        searched here; they are reported in :attr:`ModalResult.rigid_body_modes`.
     grid_points : int, optional
-        Bracketing grid size (default: 16 points per expected mode, at least 1000).
+        Grid of the full search (default: 16 points per expected mode, at least 1000).
     verify : bool
-        Check the count against :class:`mstmm.global_form.GlobalModel`.
+        Use the independent global formulation (seeds and count).  Without it the full
+        search runs with the argument-principle count as its check.
     rtol : float
-        Relative tolerance of the refined roots.
+        Relative tolerance of the refined roots (default 1e-12, see module docstring).
     beam_elements : int
         Elements per beam in the independent FE estimate.
+    count : {"auto", "argument", "oracle"}
+        Independent count of the transfer-matrix roots: ``"argument"`` always runs the
+        argument-principle count, ``"oracle"`` relies on the global count alone, and
+        ``"auto"`` runs the argument count where the oracle is not exact (beams).
+    seeded : bool
+        Try the seeded path first (``False``: the full search only).
 
     Returns
     -------
     ModalResult
     """
     t0 = time.perf_counter()
-    if not fmax_hz > 0:
-        raise ValueError(f"fmax_hz must be > 0, got {fmax_hz}")
-    if fmin_hz < 0 or fmin_hz >= fmax_hz:
-        raise ValueError(f"need 0 <= fmin_hz < fmax_hz, got {fmin_hz}, {fmax_hz}")
-    finder = RootFinder(system, rtol=rtol)
+    if not fmax_hz > 0 or not np.isfinite(fmax_hz):
+        raise ValueError(f"fmax_hz must be a positive number, got {float(fmax_hz)}")
+    if not (0 <= fmin_hz < fmax_hz):
+        raise ValueError(f"need 0 <= fmin_hz < fmax_hz, got {float(fmin_hz)}, "
+                         f"{float(fmax_hz)}")
+    if count not in ("auto", "argument", "oracle"):
+        raise ValueError(f"count must be 'auto', 'argument' or 'oracle', got {count!r}")
     wmax = TWO_PI * fmax_hz
     wmin = max(TWO_PI * fmin_hz, 1e-5 * wmax)
-    finder.set_band(wmin, wmax)
+    finder = RootFinder(system, wmax, rtol=rtol, wmin=wmin)
+    has_beams = any(getattr(b, "is_beam", False) for b in system.bodies)
+    use_count = count == "argument" or (count == "auto" and (has_beams or not verify))
+    n_free = sum(1 for b in system.topology.boundaries if b.kind == "root_free")
+    rigid_modes = 6 * n_free
+    notes = []
+    if rigid_modes:
+        notes.append(f"{rigid_modes} rigid-body modes at 0 Hz ({n_free} free-floating "
+                     "part(s)) are not listed")
     oracle = None
     expected = None
-    notes = []
     if verify:
         from mstmm.global_form import GlobalModel
         gm = GlobalModel(system, beam_elements=beam_elements)
         oracle = gm.frequencies_hz(fmax_hz=fmax_hz * 1.05, fmin_hz=wmin / TWO_PI)
-        in_band = oracle[(oracle > wmin / TWO_PI) & (oracle <= fmax_hz)]
-        expected = int(in_band.size)
+        expected = int(np.count_nonzero((oracle > wmin / TWO_PI) & (oracle <= fmax_hz)))
+    roots = None
+    path = "seeded"
+    arg_count = None
+    if verify and seeded:
+        try:
+            roots = seeded_search(finder, TWO_PI * oracle, wmin, wmax, count=use_count)
+            if use_count:
+                arg_count = int(sum(r.multiplicity for r in roots))
+        except SeedFailure as exc:
+            notes.append(f"seeded path failed ({exc}): full search")
+            roots = None
     n = grid_points or max(1000, 16 * (expected or 0) + 200)
-    roots = _merge(finder.search_interval(wmin, wmax, n))
-    has_beams = any(getattr(b, "is_beam", False) for b in system.bodies)
-    edge = 2e-3 if has_beams else 1e-8
-
-    def count(rs, lo=wmin, hi=wmax):
-        return sum(r.multiplicity for r in rs if lo < r.omega <= hi)
-
-    def verified(rs):
-        if expected is None:
-            return True
-        # modes within the FE error of the band edges may legitimately differ
-        band = oracle[(oracle > wmin / TWO_PI * (1 + edge)) & (oracle <= fmax_hz * (1 - edge))]
-        got = count(rs, wmin * (1 + edge), wmax * (1 - edge))
-        return got == band.size
-
-    tries = 0
-    while verify and not verified(roots) and tries < 2:
-        tries += 1
-        n *= 4
-        notes.append(f"count {count(roots)} != independent estimate {expected}: "
-                     f"re-searched with {n} grid points")
-        roots = _merge(roots + finder.search_interval(wmin, wmax, n))
-    if verify and not verified(roots):
-        for f in oracle:
-            w = TWO_PI * f
-            if not (wmin < w <= wmax):
-                continue
-            if any(abs(r.omega - w) < 0.02 * w for r in roots if r.how == "oracle seed"):
-                continue
-            lo, hi = max(wmin, 0.98 * w), min(wmax, 1.02 * w)
-            new = finder.search_interval(lo, hi, 201, how="oracle seed")
-            roots = _merge(roots + new)
-        notes.append("searched around every frequency of the independent estimate")
-    ok = verified(roots)
+    ok = roots is not None
+    if roots is None:
+        path = "full search"
+        roots, ok, arg_count = _full_search(finder, system, oracle, wmin, wmax, fmax_hz,
+                                            n, has_beams, use_count, verify, notes)
     if not ok:
-        msg = (f"{system.name}: found {count(roots)} modes in ({fmin_hz}, {fmax_hz}] Hz, "
-               f"the independent global formulation has {expected}")
+        msg = (f"{system.name}: found {sum(r.multiplicity for r in roots)} modes in "
+               f"({fmin_hz}, {fmax_hz}] Hz, the independent count is "
+               f"{expected if expected is not None else arg_count}")
         notes.append(msg)
         warnings.warn(msg, RuntimeWarning, stacklevel=2)
     for a, b in zip(roots[:-1], roots[1:]):
@@ -438,4 +594,65 @@ def natural_frequencies(system, fmax_hz: float, fmin_hz: float = 0.0, *,
         if r.multiplicity > 1:
             notes.append(f"repeated root x{r.multiplicity} at {r.frequency_hz:.6g} Hz")
     return ModalResult(system, roots, wmin / TWO_PI, fmax_hz, expected, ok, n,
-                       time.perf_counter() - t0, notes, oracle, finder.evaluations)
+                       time.perf_counter() - t0, notes, oracle, finder.evaluations,
+                       finder.count_evaluations, arg_count, rigid_modes, path)
+
+
+def _full_search(finder, system, oracle, wmin, wmax, fmax_hz, n, has_beams, use_count,
+                 verify, notes):
+    """The grid search with its re-searches; returns (roots, verified, argument count)."""
+    roots = _merge(finder.search_interval(wmin, wmax, n))
+    edge = 2e-3 if has_beams else 1e-8
+
+    def count(rs, lo=wmin, hi=wmax):
+        return sum(r.multiplicity for r in rs if lo < r.omega <= hi)
+
+    def agrees(rs):
+        if oracle is None:
+            return True
+        # modes within the FE error of the band edges may legitimately differ
+        band = oracle[(oracle > wmin / TWO_PI * (1 + edge)) & (oracle <= fmax_hz * (1 - edge))]
+        return count(rs, wmin * (1 + edge), wmax * (1 - edge)) == band.size
+
+    tries = 0
+    while verify and not agrees(roots) and tries < 2:
+        tries += 1
+        n *= 4
+        notes.append(f"count {count(roots)} != independent estimate: re-searched with "
+                     f"{n} grid points")
+        roots = _merge(roots + finder.search_interval(wmin, wmax, n))
+    if verify and not agrees(roots):
+        for f in oracle:
+            w = TWO_PI * f
+            if not (wmin < w <= wmax):
+                continue
+            lo, hi = max(wmin, 0.98 * w), min(wmax, 1.02 * w)
+            roots = _merge(roots + finder.search_interval(lo, hi, 201, how="oracle seed"))
+        notes.append("searched around every frequency of the independent estimate")
+    ok = agrees(roots)
+    arg = None
+    if use_count:
+        try:
+            arg = int(round(_band_count(finder, roots, wmin, wmax)))
+            if arg != count(roots):
+                notes.append(f"argument-principle count {arg} != {count(roots)} found")
+                ok = False
+        except SeedFailure as exc:
+            notes.append(f"argument-principle count failed: {exc}")
+            ok = False
+    return roots, ok, arg
+
+
+def _band_count(finder, roots, wmin, wmax) -> float:
+    """Argument-principle count over the band, with contours placed between the found
+    roots (each bracket's height half its distance to the neighbours)."""
+    w = [r.omega for r in roots if wmin < r.omega < wmax]
+    if not w:
+        cuts = np.array([wmin, wmax])
+    else:
+        w = np.array(w)
+        cuts = np.concatenate([[wmin], np.sqrt(w[:-1] * w[1:]), [wmax]])
+    gaps = np.diff(cuts)
+    h = np.concatenate([[min(gaps[0], cuts[0])], np.minimum(gaps[:-1], gaps[1:]),
+                        [gaps[-1]]]) * 0.5
+    return float(finder.argument_counts(cuts, h).sum())

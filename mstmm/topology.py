@@ -84,6 +84,7 @@ class Topology:
     cuts: list                       # Junction list (user-named and automatic)
     auto_cuts: list = field(default_factory=list)
     row_labels: list = field(default_factory=list)
+    roots: list = field(default_factory=list)   # one per part; parts meet only at ground
 
     @property
     def n_unknowns(self) -> int:
@@ -133,74 +134,96 @@ def build_topology(system) -> Topology:
             else:
                 junctions_of.setdefault(body, []).append(j)
 
-    # --- root ---------------------------------------------------------------------
-    if system.root is not None:
-        root = system.root
-    else:
-        grounded = [h.id for h in hinges if h.grounded]
-        root = grounded[0] if grounded else None
-    free_root = root is None
-    if free_root:
-        rigid = [b for b in system.bodies if isinstance(b, RigidBody)]
-        beams_free = [b for b in system.bodies if isinstance(b, Beam)
-                      and len(junctions_of.get(b.id, [])) < 2]
-        if rigid:
-            root = rigid[0].id
-        elif beams_free:
-            root = beams_free[0].id
-        else:
-            raise ModelError("an ungrounded system needs a rigid body or a beam with a free "
-                             "end to serve as root", field="root")
-
-    cut_set = [_parse_cut(c, system, junctions_of) for c in system.cuts]
-    if len(set(cut_set)) != len(cut_set):
-        raise ModelError("a junction is cut twice", field="cuts")
-    cut_keys = set(cut_set)
-
-    # --- spanning tree by BFS from the root over non-cut junctions ---------------------
-    parent = {root: None}
-    parent_junction = {root: None}
-    queue = deque([root])
-    auto_cuts = []
-    tree_edges = set()
-    root_ground = None
-    if not free_root:
-        root_ground = next(j for j in junctions_of[root] if j.body == GROUND)
-    while queue:
-        e = queue.popleft()
-        for j in junctions_of.get(e, []):
-            if j.body == GROUND or j in cut_keys or j == parent_junction[e]:
-                continue
-            other = j.body if e == j.hinge else j.hinge
-            if j in tree_edges:
-                continue
-            if other in parent:
-                auto_cuts.append(j)
-                cut_keys.add(j)
-                continue
-            parent[other] = e
-            parent_junction[other] = j
-            tree_edges.add(j)
-            queue.append(other)
-
-    missing = [el.id for el in system.elements if el.id not in parent]
-    if missing:
-        # distinguish a cut that splits the system from elements never connected
-        reach_all = {root}
-        q = deque([root])
+    # --- components and their roots ------------------------------------------------
+    # Parts that meet only at the ground (two machines on one floor) are separate
+    # trees, each with a root of its own; ``U_bar`` is then block diagonal.
+    comp_of = {}
+    components = []
+    for el in system.elements:
+        if el.id in comp_of:
+            continue
+        members = [el.id]
+        comp_of[el.id] = len(components)
+        q = deque([el.id])
         while q:
             e = q.popleft()
             for j in junctions_of.get(e, []):
                 if j.body == GROUND:
                     continue
                 other = j.body if e == j.hinge else j.hinge
-                if other not in reach_all:
-                    reach_all.add(other)
+                if other not in comp_of:
+                    comp_of[other] = len(components)
+                    members.append(other)
                     q.append(other)
-        never = [m for m in missing if m not in reach_all]
-        if never:
-            raise ModelError(f"element(s) {never} are not connected to the rest of the "
-                             f"system (root {root})", element=never[0], field="between")
+        components.append(members)
+    grounded_ids = [h.id for h in hinges if h.grounded]
+    roots = []
+    free_roots = set()
+    for members in components:
+        mset = set(members)
+        if system.root is not None and system.root in mset:
+            r = system.root
+        else:
+            r = next((g for g in grounded_ids if g in mset), None)
+        if r is None and grounded_ids:
+            raise ModelError(f"element(s) {sorted(members)} are not connected to the ground "
+                             "or to the rest of the system (a part that floats beside a "
+                             "grounded one is taken to be a missing hinge)",
+                             element=members[0], field="between")
+        if r is None:
+            rigid = [b for b in system.bodies if isinstance(b, RigidBody) and b.id in mset]
+            beams_free = [b for b in system.bodies if isinstance(b, Beam) and b.id in mset
+                          and len(junctions_of.get(b.id, [])) < 2]
+            if rigid:
+                r = rigid[0].id
+            elif beams_free:
+                r = beams_free[0].id
+            else:
+                raise ModelError("an ungrounded part needs a rigid body or a beam with a "
+                                 "free end to serve as root", element=members[0],
+                                 field="root")
+            free_roots.add(r)
+        roots.append(r)
+    # the system's root (or the first grounded component) leads
+    roots.sort(key=lambda r: (r != system.root, r in free_roots, comp_of[r]))
+    root = roots[0]
+
+    cut_set = [_parse_cut(c, system, junctions_of) for c in system.cuts]
+    if len(set(cut_set)) != len(cut_set):
+        raise ModelError("a junction is cut twice", field="cuts")
+    cut_keys = set(cut_set)
+
+    # --- spanning trees by BFS from each root over non-cut junctions ------------------
+    parent = {}
+    parent_junction = {}
+    auto_cuts = []
+    tree_edges = set()
+    root_ground = {}
+    for r in roots:
+        parent[r] = None
+        parent_junction[r] = None
+        queue = deque([r])
+        if r not in free_roots:
+            root_ground[r] = next(j for j in junctions_of[r] if j.body == GROUND)
+        while queue:
+            e = queue.popleft()
+            for j in junctions_of.get(e, []):
+                if j.body == GROUND or j in cut_keys or j == parent_junction[e]:
+                    continue
+                other = j.body if e == j.hinge else j.hinge
+                if j in tree_edges:
+                    continue
+                if other in parent:
+                    auto_cuts.append(j)
+                    cut_keys.add(j)
+                    continue
+                parent[other] = e
+                parent_junction[other] = j
+                tree_edges.add(j)
+                queue.append(other)
+
+    missing = [el.id for el in system.elements if el.id not in parent]
+    if missing:
         bad = [c.label for c in cut_set if c.hinge in missing or c.body in missing]
         raise ModelError(f"cut(s) {bad} do not lie on a closed loop: cutting them "
                          f"disconnects element(s) {missing}; the loop cannot be cut there",
@@ -229,7 +252,7 @@ def build_topology(system) -> Topology:
         if isinstance(el, Hinge):
             out_at = el.at
             for j in junctions_of[eid]:
-                if j == pj or (eid == root and j == root_ground):
+                if j == pj or j == root_ground.get(eid):
                     continue
                 if j.body == GROUND:
                     pending.append((eid, "fixed", f"Z_{eid},0 (fixed)", eid, FORCE,
@@ -247,7 +270,7 @@ def build_topology(system) -> Topology:
         # bodies
         js = junctions_of.get(eid, [])
         if isinstance(el, Beam):
-            if eid == root and free_root:
+            if eid in free_roots:
                 used = {system._beam_end(el, by_id[j.hinge].at) for j in js}
                 out_end = "end" if "end" not in used else "start"
             else:
@@ -270,7 +293,7 @@ def build_topology(system) -> Topology:
                                             beam_reversed=reversed_)
             continue
         # rigid body
-        if eid == root and free_root:
+        if eid in free_roots:
             out_at = el.cm
         else:
             out_at = np.asarray(by_id[pj.hinge].at)
@@ -284,11 +307,14 @@ def build_topology(system) -> Topology:
             inputs.append(InputEnd("free", el.cm))
         oriented[eid] = OrientedElement(eid, inputs, np.asarray(out_at), parent[eid], pj)
 
-    # root boundary first, then the rest by element number (as in eq. 6)
-    root_kind = "root_free" if free_root else "root_fixed"
-    root_unknown = DISP if free_root else FORCE
-    boundaries = [Boundary(root_kind, f"Z_{root},0 (root)", root, root_unknown, 0)]
-    offset = len(root_unknown)
+    # root boundaries first, then the rest by element number (as in eq. 6)
+    boundaries = []
+    offset = 0
+    for r in roots:
+        kind = "root_free" if r in free_roots else "root_fixed"
+        unknown = DISP if r in free_roots else FORCE
+        boundaries.append(Boundary(kind, f"Z_{r},0 (root)", r, unknown, offset))
+        offset += len(unknown)
     pending.sort(key=lambda t: (t[0], t[1]))
     cut_index = {}
     for key, kind, label, element, unknown, payload in pending:
@@ -305,27 +331,30 @@ def build_topology(system) -> Topology:
             if ie.kind == "cut":
                 ie.boundary = cut_index[ie.junction]
 
-    # post-order: children before parents
+    # post-order: children before parents, one tree after the other
     order = []
-    stack = [(root, False)]
-    while stack:
-        e, done = stack.pop()
-        if done:
-            order.append(e)
-            continue
-        stack.append((e, True))
-        for ie in oriented[e].inputs:
-            if ie.kind == "child":
-                stack.append((ie.child, False))
+    for r in roots:
+        stack = [(r, False)]
+        while stack:
+            e, done = stack.pop()
+            if done:
+                order.append(e)
+                continue
+            stack.append((e, True))
+            for ie in oriented[e].inputs:
+                if ie.kind == "child":
+                    stack.append((ie.child, False))
 
-    rows = [f"root {root}: {lab}" for lab in ("X", "Y", "Z", "Tx", "Ty", "Tz",
-                                               "Mx", "My", "Mz", "Qx", "Qy", "Qz")]
+    rows = []
+    for r in roots:
+        rows += [f"root {r}: {lab}" for lab in ("X", "Y", "Z", "Tx", "Ty", "Tz",
+                                                 "Mx", "My", "Mz", "Qx", "Qy", "Qz")]
     for e in order:
         n_in = len(oriented[e].inputs)
-        for r in range(2, n_in + 1):
-            rows += [f"H body {e}: I1 = I{r} ({c})" for c in
+        for k in range(2, n_in + 1):
+            rows += [f"H body {e}: I1 = I{k} ({c})" for c in
                      ("X", "Y", "Z", "Tx", "Ty", "Tz")]
-    topo = Topology(order, oriented, boundaries, root, cuts, auto_cuts, rows)
+    topo = Topology(order, oriented, boundaries, root, cuts, auto_cuts, rows, roots)
     if topo.n_rows != topo.n_unknowns:
         raise ModelError(f"the reduced overall transfer matrix is {topo.n_rows} x "
                          f"{topo.n_unknowns}, not square; check the boundaries "

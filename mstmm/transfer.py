@@ -137,9 +137,11 @@ def beam_field_matrix(beam: Beam, omega, *, damped=False, beta=0.0) -> np.ndarra
     -------
     ndarray, shape (n, 12, 12)
     """
-    omega = np.asarray(omega, dtype=float)
+    omega = np.asarray(omega)
+    cplx = damped or np.iscomplexobj(omega)     # complex omega: the argument-principle count
+    omega = omega.astype(complex if np.iscomplexobj(omega) else float)
     n = omega.size
-    dtype = complex if damped else float
+    dtype = complex if cplx else float
     fac = (1.0 + 1j * omega * beta) if damped else np.ones(n)
     EA = beam.E * beam.A * fac
     GJ = beam.G * beam.J * fac

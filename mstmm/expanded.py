@@ -1,0 +1,339 @@
+"""The characteristic matrix with the state at every connection kept as an unknown.
+
+The condensed matrix ``U_bar`` of eq. 15 multiplies the transfer matrices of every
+element from the leaves to the root.  Along a deep tree the products grow like
+``(omega^2 m / k)^depth`` and cancel in ``det``: the classic weakness of transfer matrix
+methods (seen: a 9-body tree whose ``det`` changes sign ten times within 6e-6 of a root).
+Here the output state of every element (and the state at every interior point of a split
+beam) is an unknown of its own, with the 12 equations "output = transfer matrix @ input":
+
+    element e with inputs I_1..I_N:   Z_O(e) - sum_r U_r Z_Ir = 0      (12 rows)
+    rigid body, r >= 2:               H_1 Z_I1 - H_r Z_Ir = 0          (6 rows, eq. 4)
+    root of each tree:                Z_O(root) = its boundary state   (eq. 12-14)
+
+No product of transfer matrices is ever formed.  The matrix ``A(omega)`` is sparse
+(each block row touches the blocks of one element), each entry is a single element's
+coefficient, and its determinant is computed by a sparse LU with partial pivoting.
+Eliminating the connection states (identity pivots) gives back ``U_bar`` exactly, so
+``det A = +-det U_bar``: the same roots and the same sign changes, with a constant sign.
+
+For rigid bodies and hinges ``A = A_0 + omega^2 A_2`` exactly; beams add their
+(transcendental) segment matrices.  Frequency-independent parts are assembled once; an
+evaluation only scales two data vectors, inserts the beam blocks and factorises.
+``omega`` may be complex (for the argument-principle count of :mod:`mstmm.eigen`).
+
+References
+----------
+Rui, Wang, Zhang, *Transfer Matrix Method for Multibody Systems*, Wiley 2018, ch. 4
+(overall transfer equation); waviness paper eq. 5-16.
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+import scipy.linalg
+import scipy.sparse as sp
+from scipy.sparse.linalg import splu
+
+from mstmm.elements import Beam, Hinge
+from mstmm.transfer import C_CUT, beam_field_matrix, beam_frame, hinge_matrix, rigid_matrices
+
+__all__ = ["ExpandedMatrix"]
+
+
+def _parity(p: np.ndarray) -> int:
+    """+1 or -1: the sign of permutation ``p``, from its number of cycles (pointer
+    doubling: every index learns the smallest index of its cycle)."""
+    n = p.size
+    lab = np.arange(n)
+    q = np.asarray(p)
+    for _ in range(max(1, int(np.ceil(np.log2(max(n, 2)))) + 1)):
+        lab = np.minimum(lab, lab[q])
+        q = q[q]
+    ncyc = int(np.count_nonzero(lab == np.arange(n)))
+    return -1 if (n - ncyc) % 2 else 1
+
+
+class ExpandedMatrix:
+    """Sparse characteristic matrix of a :class:`~mstmm.system.System`.
+
+    Parameters
+    ----------
+    system : System
+    segments : dict, optional
+        Beam id -> number of segments (:func:`mstmm.assembly.beam_segments_for`).
+
+    Attributes
+    ----------
+    n : int
+        Number of unknowns (boundary unknowns, then 12 per connection state).
+    n_boundary : int
+        Unknowns of the condensed ``Z_all`` (eq. 15); they lead the unknown vector.
+    """
+
+    def __init__(self, system, segments: Optional[dict] = None):
+        self.system = system
+        topo = self.topo = system.topology
+        segments = {eid: int(k) for eid, k in (segments or {}).items() if int(k) > 1}
+        self.segments = segments
+        comp = self._component_scales()
+        nb = topo.n_unknowns
+        self.n_boundary = nb
+        col = {}                     # element id -> first column of its output state
+        interior = {}                # beam id -> first column of its interior states
+        c = nb
+        roots = set(topo.roots)
+        for eid in topo.order:
+            if eid not in roots:
+                col[eid] = c
+                c += 12
+            k = segments.get(eid, 1)
+            if k > 1:
+                interior[eid] = c
+                c += 12 * (k - 1)
+        self.n = c
+        self._col = col
+        cs = np.empty(c)
+        for b in topo.boundaries:
+            cs[b.offset:b.offset + b.size] = comp[list(b.unknown)]
+        cs[nb:] = np.tile(comp, (c - nb) // 12)
+        self.col_scale = cs
+
+        rows, cols, d0, d2 = [], [], [], []
+        beam_terms = []              # (beam, reversed, seg length, row0, source)
+        row_scale = []
+        r = 0
+
+        def put(r0, c0, blk, blk2=None):
+            """Dense block at (r0, c0) (blk2: its omega^2 coefficient)."""
+            m, k = blk.shape
+            ii, jj = np.meshgrid(np.arange(m), np.arange(k), indexing="ij")
+            rows.append((r0 + ii).ravel())
+            cols.append((c0 + jj).ravel())
+            d0.append(blk.ravel())
+            d2.append(np.zeros(m * k) if blk2 is None else blk2.ravel())
+
+        def source(ie):
+            """(first column, 12 x size map) of the state at an input end."""
+            if ie.kind == "child":
+                return col[ie.child], np.eye(12)
+            b = topo.boundaries[ie.boundary]
+            P = np.zeros((12, b.size))
+            P[list(b.unknown), np.arange(b.size)] = 1.0
+            if ie.kind == "cut" and ie.sign < 0:
+                P = C_CUT @ P
+            return b.offset, P
+
+        def output(eid):
+            if eid in roots:
+                b = topo.boundaries[topo.roots.index(eid)]
+                P = np.zeros((12, b.size))
+                P[list(b.unknown), np.arange(b.size)] = 1.0
+                return b.offset, P
+            return col[eid], np.eye(12)
+
+        for eid in topo.order:
+            oe = topo.elements[eid]
+            el = system.by_id[eid]
+            oc, OP = output(eid)
+            if isinstance(el, Hinge):
+                U = hinge_matrix(el, np.zeros(1))[0]
+                sc, SP = source(oe.inputs[0])
+                put(r, oc, OP)
+                put(r, sc, -U @ SP)
+                row_scale.append(comp)
+                r += 12
+            elif isinstance(el, Beam):
+                k = segments.get(eid, 1)
+                s_len = el.length / k
+                sc, SP = source(oe.inputs[0])
+                for j in range(k):
+                    if j < k - 1:
+                        tc, TP = interior[eid] + 12 * j, np.eye(12)
+                    else:
+                        tc, TP = oc, OP
+                    put(r, tc, TP)
+                    beam_terms.append((el, oe.beam_reversed, s_len, r, sc, SP))
+                    row_scale.append(comp)
+                    r += 12
+                    sc, SP = tc, np.eye(12)
+            else:
+                at = [ie.at for ie in oe.inputs]
+                Us, Hs = rigid_matrices(el, at, oe.out_at, np.array([0.0, 1.0]))
+                put(r, oc, OP)
+                srcs = [source(ie) for ie in oe.inputs]
+                for q, (U, (sc, SP)) in enumerate(zip(Us, srcs)):
+                    U0, U1 = U[0], U[1]
+                    put(r, sc, -U0 @ SP, -(U1 - U0) @ SP)
+                row_scale.append(comp)
+                r += 12
+                for H, (sc, SP) in zip(Hs[1:], srcs[1:]):
+                    sc0, SP0 = srcs[0]
+                    put(r, sc0, Hs[0] @ SP0)
+                    put(r, sc, -H @ SP)
+                    row_scale.append(comp[:6])
+                    r += 6
+        if r != self.n:
+            raise RuntimeError(f"expanded matrix is {r} x {self.n}")   # pragma: no cover
+        rs = np.concatenate(row_scale)
+        self.row_scale = rs
+
+        # beam blocks: their entries are appended after the constant ones
+        b_rows, b_cols, b_src = [], [], []
+        for el, rev, s_len, r0, sc, SP in beam_terms:
+            m = SP.shape[1]
+            ii, jj = np.meshgrid(np.arange(12), np.arange(m), indexing="ij")
+            b_rows.append((r0 + ii).ravel())
+            b_cols.append((sc + jj).ravel())
+        self._beam_terms = beam_terms
+        # structural zeros of the constant blocks stay out of the pattern
+        nzmask = [(a != 0) | (b != 0) for a, b in zip(d0, d2)]
+        rows = [x[m] for x, m in zip(rows, nzmask)]
+        cols = [x[m] for x, m in zip(cols, nzmask)]
+        d0 = [x[m] for x, m in zip(d0, nzmask)]
+        d2 = [x[m] for x, m in zip(d2, nzmask)]
+        allr = np.concatenate(rows + b_rows)
+        allc = np.concatenate(cols + b_cols)
+        nconst = sum(x.size for x in rows)
+        lin = allc.astype(np.int64) * self.n + allr
+        uniq, inv = np.unique(lin, return_inverse=True)
+        self._inv_const = inv[:nconst]
+        self._inv_beam = inv[nconst:]
+        self.nnz = uniq.size
+        self._indices = (uniq % self.n).astype(np.int32)
+        ccount = np.bincount((uniq // self.n).astype(np.int64), minlength=self.n)
+        self._indptr = np.concatenate([[0], np.cumsum(ccount)]).astype(np.int32)
+        scale_entry = cs[allc] / rs[allr]
+        self._scale_const = scale_entry[:nconst]
+        self._scale_beam = scale_entry[nconst:]
+        d0 = np.concatenate(d0) * self._scale_const
+        d2 = np.concatenate(d2) * self._scale_const
+        self._d0 = np.bincount(self._inv_const, weights=d0, minlength=self.nnz)
+        self._d2 = np.bincount(self._inv_const, weights=d2, minlength=self.nnz)
+        # beam geometry per term (frame blocks), reused at every frequency
+        self._beam_B = []
+        for el, rev, s_len, r0, sc, SP in beam_terms:
+            R = beam_frame(el, rev)
+            B = np.zeros((12, 12))
+            for q in range(4):
+                B[3 * q:3 * q + 3, 3 * q:3 * q + 3] = R
+            self._beam_B.append(B)
+        self._rows_u = (self._indices).astype(np.int64)
+        self._cols_u = np.repeat(np.arange(self.n), np.diff(self._indptr))
+        self._beam_scale0 = self._scale_beam.copy()
+        self._d00, self._d20 = self._d0.copy(), self._d2.copy()
+        self.eq_rows = np.ones(self.n)
+        self.eq_cols = np.ones(self.n)
+        self.evaluations = 0
+
+    def equilibrate(self, omega_samples, iterations: int = 10) -> None:
+        """Balance the matrix over a band: Ruiz scaling of the entrywise maximum of
+        ``|A|`` over ``omega_samples`` [rad/s].  One constant positive diagonal scaling
+        for the whole band, so ``log|det|`` stays continuous in ``omega`` and the roots
+        and signs are unchanged; it brings the singular values (used for multiplicities)
+        to a common scale."""
+        self.eq_rows = np.ones(self.n)
+        self.eq_cols = np.ones(self.n)
+        self._apply_eq()
+        mx = np.zeros(self.nnz)
+        for w in np.atleast_1d(omega_samples):
+            mx = np.maximum(mx, np.abs(self.data(float(w))))
+        r = np.ones(self.n)
+        c = np.ones(self.n)
+        ri, ci = self._rows_u, self._cols_u
+        for _ in range(iterations):
+            a = mx * r[ri] * c[ci]
+            rm = np.zeros(self.n)
+            np.maximum.at(rm, ri, a)
+            rm[rm == 0] = 1.0
+            r /= np.sqrt(rm)
+            a = mx * r[ri] * c[ci]
+            cm = np.zeros(self.n)
+            np.maximum.at(cm, ci, a)
+            cm[cm == 0] = 1.0
+            c /= np.sqrt(cm)
+        self.eq_rows, self.eq_cols = r, c
+        self._apply_eq()
+
+    def _apply_eq(self):
+        f = self.eq_rows[self._rows_u] * self.eq_cols[self._cols_u]
+        self._d0 = self._d00 * f
+        self._d2 = self._d20 * f
+        self._scale_beam = self._beam_scale0 * f[self._inv_beam]
+
+    # ------------------------------------------------------------------ helpers
+    def _component_scales(self) -> np.ndarray:
+        sysm = self.system
+        L0 = sysm.length_scale
+        ks = []
+        for h in sysm.hinges:
+            ks += [k for k in h.k if np.isfinite(k)]
+        for b in sysm.bodies:
+            if isinstance(b, Beam):
+                ks.append(b.E * b.A / b.length)
+        k0 = float(np.exp(np.mean(np.log(ks)))) if ks else 1.0
+        F0 = k0 * L0
+        return np.array([L0] * 3 + [1.0] * 3 + [F0 * L0] * 3 + [F0] * 3)
+
+    def data(self, omega) -> np.ndarray:
+        """Scaled nonzero entries at one (real or complex) ``omega`` [rad/s]."""
+        w2 = omega * omega
+        if not self._beam_terms:
+            return self._d0 + w2 * self._d2
+        cplx = isinstance(omega, complex) or np.iscomplexobj(omega)
+        d = (self._d0 + w2 * self._d2).astype(complex if cplx else float)
+        vals = []
+        # one batched matrix exponential for every beam segment
+        A = np.stack([beam_field_matrix(el, np.array([omega]))[0] * s_len
+                      for el, rev, s_len, *_ in self._beam_terms])
+        E = scipy.linalg.expm(A)
+        for (el, rev, s_len, r0, sc, SP), B, Eb in zip(self._beam_terms, self._beam_B, E):
+            vals.append((-(B @ Eb @ B.T) @ SP).ravel())
+        v = np.concatenate(vals) * self._scale_beam
+        d += np.bincount(self._inv_beam, weights=v.real, minlength=self.nnz)
+        if cplx:
+            d += 1j * np.bincount(self._inv_beam, weights=v.imag, minlength=self.nnz)
+        return d
+
+    def matrix(self, omega) -> sp.csc_matrix:
+        """Scaled sparse ``A(omega)`` (CSC): columns times the unknowns' physical scales,
+        rows divided by the equations' (positive constants: the same roots and signs)."""
+        d = self.data(omega)
+        return sp.csc_matrix((d, self._indices, self._indptr), shape=(self.n, self.n))
+
+    def dense(self, omega) -> np.ndarray:
+        return self.matrix(omega).toarray()
+
+    def slogdet(self, omega):
+        """``(sign, log|det|)`` of the scaled matrix at one ``omega`` (sign complex for
+        complex ``omega``).  A singular factorisation gives ``(0, -inf)``."""
+        self.evaluations += 1
+        A = self.matrix(omega)
+        try:
+            lu = splu(A, permc_spec="NATURAL", diag_pivot_thresh=1.0)
+        except RuntimeError:                 # exactly singular
+            return 0.0, -np.inf
+        u = lu.U.diagonal()
+        if np.any(u == 0):
+            return 0.0, -np.inf
+        sgn = _parity(lu.perm_r) * _parity(lu.perm_c)
+        if np.iscomplexobj(u):
+            ph = np.exp(1j * np.angle(u).sum())
+            return sgn * ph, float(np.log(np.abs(u)).sum())
+        return float(sgn * np.prod(np.sign(u))), float(np.log(np.abs(u)).sum())
+
+    def slogdet_many(self, omegas):
+        """Vector version of :meth:`slogdet` over real ``omegas``."""
+        omegas = np.atleast_1d(omegas)
+        sign = np.empty(omegas.size)
+        logd = np.empty(omegas.size)
+        for i, w in enumerate(omegas):
+            sign[i], logd[i] = self.slogdet(float(w))
+        return sign, logd
+
+    def svals(self, omega) -> np.ndarray:
+        """Singular values of the dense scaled matrix (for multiplicities; costly)."""
+        self.evaluations += 1
+        return scipy.linalg.svd(self.dense(omega), compute_uv=False, check_finite=False)
