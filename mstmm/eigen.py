@@ -569,7 +569,10 @@ def natural_frequencies(system, fmax_hz: float, fmin_hz: float = 0.0, *,
     arg_count = None
     if verify and seeded:
         try:
-            roots = seeded_search(finder, TWO_PI * oracle, wmin, wmax, count=use_count)
+            # the oracle is exact up to round-off for rigid bodies and hinges (probes
+            # 1e-9 off the seeds bracket the root), a converged FE estimate for beams
+            roots = seeded_search(finder, TWO_PI * oracle, wmin, wmax, count=use_count,
+                                  probe=1e-6 if has_beams else 1e-9)
             if use_count:
                 arg_count = int(sum(r.multiplicity for r in roots))
         except SeedFailure as exc:

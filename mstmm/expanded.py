@@ -73,7 +73,8 @@ class ExpandedMatrix:
         Unknowns of the condensed ``Z_all`` (eq. 15); they lead the unknown vector.
     """
 
-    def __init__(self, system, segments: Optional[dict] = None):
+    def __init__(self, system, segments: Optional[dict] = None,
+                 eliminate_hinges: bool = True):
         self.system = system
         topo = self.topo = system.topology
         segments = {eid: int(k) for eid, k in (segments or {}).items() if int(k) > 1}
@@ -85,8 +86,14 @@ class ExpandedMatrix:
         interior = {}                # beam id -> first column of its interior states
         c = nb
         roots = set(topo.roots)
+        # A hinge's output is its input times its (constant, well-conditioned) transfer
+        # matrix: substituted into the element it feeds, which halves the unknowns and
+        # multiplies at most one hinge and one body matrix (no chain of products).
+        subst = {}
+        elim = {eid for eid in topo.order if eliminate_hinges and eid not in roots
+                and isinstance(system.by_id[eid], Hinge)}
         for eid in topo.order:
-            if eid not in roots:
+            if eid not in roots and eid not in elim:
                 col[eid] = c
                 c += 12
             k = segments.get(eid, 1)
@@ -118,6 +125,8 @@ class ExpandedMatrix:
         def source(ie):
             """(first column, 12 x size map) of the state at an input end."""
             if ie.kind == "child":
+                if ie.child in subst:
+                    return subst[ie.child]
                 return col[ie.child], np.eye(12)
             b = topo.boundaries[ie.boundary]
             P = np.zeros((12, b.size))
@@ -137,6 +146,11 @@ class ExpandedMatrix:
         for eid in topo.order:
             oe = topo.elements[eid]
             el = system.by_id[eid]
+            if eid in elim:
+                U = hinge_matrix(el, np.zeros(1))[0]
+                sc, SP = source(oe.inputs[0])
+                subst[eid] = (sc, U @ SP)
+                continue
             oc, OP = output(eid)
             if isinstance(el, Hinge):
                 U = hinge_matrix(el, np.zeros(1))[0]
@@ -226,6 +240,7 @@ class ExpandedMatrix:
         self._d00, self._d20 = self._d0.copy(), self._d2.copy()
         self.eq_rows = np.ones(self.n)
         self.eq_cols = np.ones(self.n)
+        self._identity = np.arange(self.n)
         self.evaluations = 0
 
     def equilibrate(self, omega_samples, iterations: int = 10) -> None:
@@ -318,7 +333,8 @@ class ExpandedMatrix:
         u = lu.U.diagonal()
         if np.any(u == 0):
             return 0.0, -np.inf
-        sgn = _parity(lu.perm_r) * _parity(lu.perm_c)
+        pc = lu.perm_c
+        sgn = _parity(lu.perm_r) * (1 if np.array_equal(pc, self._identity) else _parity(pc))
         if np.iscomplexobj(u):
             ph = np.exp(1j * np.angle(u).sum())
             return sgn * ph, float(np.log(np.abs(u)).sum())
