@@ -463,17 +463,48 @@ def seeded_search(finder: RootFinder, oracle_w, wmin: float, wmax: float, *,
     for (i, m), xi in zip(odd, x):
         roots.append((i, Root(float(xi), m, np.nan, "seeded")))
     if count:
-        heights = 0.5 * np.minimum(np.diff(cuts)[:-1], np.diff(cuts)[1:]) \
-            if cuts.size > 2 else np.array([])
-        h = np.concatenate([[0.5 * min(cuts[1] - cuts[0], cuts[0])], heights,
-                            [0.5 * (cuts[-1] - cuts[-2])]])
-        got = finder.argument_counts(cuts, h)
-        for i, (w0, m) in enumerate(cl):
-            if abs(got[i] - m) > 0.25:
-                raise SeedFailure(f"bracket {i + 1} ({w0 / TWO_PI:.6g} Hz): the argument "
-                                  f"principle counts {got[i]:.3g} roots, the oracle {m}")
+        _check_counts(finder, cl, cuts)
     roots.sort(key=lambda t: t[0])
     return [r for _, r in roots]
+
+
+def _check_counts(finder, cl, cuts):
+    """The argument-principle count of every bracket must equal its cluster size."""
+    heights = 0.5 * np.minimum(np.diff(cuts)[:-1], np.diff(cuts)[1:]) \
+        if cuts.size > 2 else np.array([])
+    h = np.concatenate([[0.5 * min(cuts[1] - cuts[0], cuts[0])], heights,
+                        [0.5 * (cuts[-1] - cuts[-2])]])
+    got = finder.argument_counts(cuts, h)
+    for i, (w0, m) in enumerate(cl):
+        if abs(got[i] - m) > 0.25:
+            raise SeedFailure(f"bracket {i + 1} ({w0 / TWO_PI:.6g} Hz): the argument "
+                              f"principle counts {got[i]:.3g} roots, the oracle {m}")
+
+
+def _cuts(oracle_w, wmin, wmax):
+    centres = np.array([c for c, _ in clusters([w for w in oracle_w if wmin < w <= wmax])])
+    return np.concatenate([[wmin], np.sqrt(centres[:-1] * centres[1:]), [wmax]])
+
+
+def fe_consistent(oracle_w, roots, wmin, wmax, share: float = 0.1) -> bool:
+    """Whether a finite-element oracle is close enough to the roots to be trusted.
+
+    The FE estimate (consistent mass, the same Euler-Bernoulli beams) is a Rayleigh-Ritz
+    upper bound of every eigenvalue.  When every oracle value lies above its root by
+    less than ``share`` of the distance from the root to its bracket's cut points, an
+    unseen pair of roots in a bracket would need FE partners within that distance of a
+    cut point, which the brackets exclude; the argument count is then not needed.
+    """
+    cl = clusters([w for w in oracle_w if wmin < w <= wmax])
+    found = [r.omega for r in roots for _ in range(r.multiplicity)]
+    if len(found) != sum(m for _, m in cl) or not cl:
+        return False
+    centres = np.array([c for c, _ in cl])
+    cuts = np.concatenate([[wmin], np.sqrt(centres[:-1] * centres[1:]), [wmax]])
+    w = np.array([r.omega for r in roots])
+    dev = (centres - w) / w
+    room = np.minimum(w - cuts[:-1], cuts[1:] - w) / w
+    return bool(np.all(dev > -1e-9) and np.all(dev < share * room))
 
 
 def _narrow(finder, brackets, seeds, steps=(1e-4, 1e-2)):
@@ -571,9 +602,19 @@ def natural_frequencies(system, fmax_hz: float, fmin_hz: float = 0.0, *,
         try:
             # the oracle is exact up to round-off for rigid bodies and hinges (probes
             # 1e-9 off the seeds bracket the root), a converged FE estimate for beams
-            roots = seeded_search(finder, TWO_PI * oracle, wmin, wmax, count=use_count,
+            roots = seeded_search(finder, TWO_PI * oracle, wmin, wmax,
+                                  count=count == "argument",
                                   probe=1e-6 if has_beams else 1e-9)
-            if use_count:
+            if use_count and count == "auto":
+                if fe_consistent(TWO_PI * oracle, roots, wmin, wmax):
+                    notes.append("FE estimate within a tenth of every bracket above its "
+                                 "root (a Rayleigh-Ritz upper bound): counted by it")
+                else:
+                    _check_counts(finder, clusters([w for w in TWO_PI * oracle
+                                                    if wmin < w <= wmax]),
+                                  _cuts(TWO_PI * oracle, wmin, wmax))
+                    arg_count = int(sum(r.multiplicity for r in roots))
+            elif use_count:
                 arg_count = int(sum(r.multiplicity for r in roots))
         except SeedFailure as exc:
             notes.append(f"seeded path failed ({exc}): full search")
