@@ -30,6 +30,30 @@ from mstmm.transfer import beam_states_along
 
 TWO_PI = 2 * np.pi
 
+#: SI unit of each input kind and output quantity (the model file's units).
+INPUT_UNITS = {"force": "N", "moment": "N m", "base_acceleration": "m/s^2"}
+OUTPUT_UNITS = {"displacement": "m", "velocity": "m/s", "acceleration": "m/s^2"}
+
+
+def channel_unit(channel) -> str:
+    """SI unit of an :class:`~mstmm.system.Input` or :class:`~mstmm.system.Output`."""
+    if hasattr(channel, "quantity"):
+        return OUTPUT_UNITS[channel.quantity]
+    return INPUT_UNITS[channel.kind]
+
+
+def frf_unit(inp, out) -> str:
+    """Unit of ``H = output / input``, e.g. ``m/N``, ``(m/s^2)/N``, ``m/(N m)``.
+
+    Parameters
+    ----------
+    inp : Input
+    out : Output
+    """
+    def group(u):
+        return f"({u})" if ("/" in u or " " in u) else u
+    return f"{group(channel_unit(out))}/{group(channel_unit(inp))}"
+
 
 @dataclass
 class FRFResult:
@@ -39,7 +63,7 @@ class FRFResult:
     ----------
     frequency_hz : ndarray, shape (n_freq,)
     values : ndarray, shape (n_freq, n_out, n_in), complex
-        Output per unit input (m/N, m/s^2 per m/s^2, ...).
+        Output per unit input (m/N, (m/s^2)/(m/s^2), ...; :func:`frf_unit`).
     outputs, inputs : list of str
     method : str
     """
@@ -111,13 +135,31 @@ def _quantity_factor(q, omega):
 
 
 def _ground_term(inp, out, omega):
-    """Absolute-motion correction of a base-acceleration input (unit ground accel.)."""
+    """Absolute-motion correction of a base-acceleration input (unit ground accel.).
+
+    The ground's own motion along the output direction per unit ground acceleration:
+    ``proj / (i omega)^2``, ``proj / (i omega)`` and ``proj`` for a displacement, velocity
+    and acceleration output (``proj = d_input . d_output``).  Each is written without
+    dividing by ``omega`` where it need not be, so that at ``omega = 0`` the acceleration
+    term is its value ``proj`` (the limit; ``x_g (i omega)^2`` gave ``inf * 0 = NaN``),
+    and the unbounded ground displacement and velocity under a constant acceleration
+    are ``-inf`` and ``-i inf`` (times the sign of ``proj``), never NaN.
+    """
     if inp.kind != "base_acceleration" or out.relative_to is not None:
         return 0.0
     proj = float(inp.direction @ out.direction)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        x_g = -proj / omega ** 2           # ground displacement per unit acceleration
-    return x_g * _quantity_factor(out.quantity, omega)
+    if proj == 0.0:
+        return 0.0
+    omega = np.asarray(omega, dtype=float)
+    term = np.zeros(omega.shape, dtype=complex)
+    with np.errstate(divide="ignore"):
+        if out.quantity == "acceleration":
+            term.real = proj
+        elif out.quantity == "velocity":
+            term.imag = -proj / omega          # proj / (i omega)
+        else:
+            term.real = -proj / omega ** 2     # proj / (i omega)^2
+    return term
 
 
 def _relative_displacement(system, outs, motion):
@@ -135,6 +177,10 @@ def _relative_displacement(system, outs, motion):
 def frf_direct(system, frequency_hz, inputs=None, outputs=None, *,
                chunk: int = 128) -> FRFResult:
     """FRF from the inhomogeneous transfer equation (route (a)).
+
+    The damping is the physical one only: hinge dampers ``c``, ``cr`` and the Rayleigh
+    ``stiffness_proportional`` beta.  A model's ``modal_damping`` ratio exists only in
+    modal superposition (:func:`frf_modal`) and is not used here.
 
     Parameters
     ----------

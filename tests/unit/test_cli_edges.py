@@ -5,6 +5,9 @@ or use small example models where the bundled machine is not the point.
 """
 
 import json
+import re
+import shlex
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,6 +17,10 @@ from mstmm.modelfile import examples_dir, load_model
 
 def _example(name):
     return examples_dir() / f"{name}.toml"
+
+
+RBS = str(_example("rigid_body_on_springs"))
+CHAIN = str(_example("spring_mass_chain"))
 
 
 # ------------------------------------------------------------------ classify: BLAS
@@ -102,3 +109,52 @@ def test_messages_print_plain_numbers(label):
     msg = str(info.value)
     assert "np." not in msg and "array(" not in msg, msg
     assert any(ch.isdigit() for ch in msg), msg
+
+
+# ----------------------------------------- response: f = 0 limit, channel units
+def test_ground_term_at_zero_frequency():
+    from mstmm.response import _ground_term
+    from mstmm.system import Input, Output
+    ag = Input("ag_z", "base_acceleration", [0.0, 0.0, 1.0])
+    w = np.array([0.0, 1.0, 2.0])
+    acc = _ground_term(ag, Output("a", "p", [0.0, 0.0, 1.0], "acceleration"), w)
+    vel = _ground_term(ag, Output("v", "p", [0.0, 0.0, 1.0], "velocity"), w)
+    dis = _ground_term(ag, Output("x", "p", [0.0, 0.0, 1.0], "displacement"), w)
+    np.testing.assert_array_equal(acc, [1.0, 1.0, 1.0])        # limit at 0: was NaN
+    np.testing.assert_array_equal(vel, [complex(0, -np.inf), -1j, -0.5j])
+    np.testing.assert_array_equal(dis, [-np.inf, -1.0, -0.25])
+    assert not np.isnan(np.concatenate([acc, vel, dis])).any()
+    across = _ground_term(ag, Output("x", "p", [1.0, 0.0, 0.0], "displacement"), w)
+    assert np.all(across == 0)                                 # was 0/0 = NaN at 0 Hz
+
+
+@pytest.mark.parametrize("route", ["direct", "modal"])
+def test_frf_at_zero_frequency_is_the_limit(route):
+    # absolute acceleration of any point under ground acceleration -> a_g as f -> 0
+    from mstmm.response import frf_direct, frf_modal
+    system = load_model(RBS)
+    f = [0.0, 1e-3, 1.0]
+    if route == "direct":
+        res = frf_direct(system, f, ["ag_z", "F_z"], ["corner_top_acc_z", "spindle_z"])
+    else:
+        res = frf_modal(system, f, ["ag_z", "F_z"], ["corner_top_acc_z", "spindle_z"],
+                        fmax_hz=100.0)
+    acc = res.channel("corner_top_acc_z", "ag_z")
+    assert acc[0] == pytest.approx(1.0, abs=1e-12)
+    assert acc[1] == pytest.approx(acc[0], abs=1e-5)
+    dis = res.channel("spindle_z", "ag_z")               # ground displacement unbounded
+    assert dis.real[0] == -np.inf and not np.isnan(dis[0])
+    assert np.isfinite(res.channel("spindle_z", "F_z")).all()
+
+
+def test_frf_units():
+    from mstmm.response import frf_unit
+    from mstmm.system import Input, Output
+    F = Input("F", "force", [1.0, 0.0, 0.0], point="p")
+    Mo = Input("M", "moment", [1.0, 0.0, 0.0], point="p")
+    ag = Input("ag", "base_acceleration", [1.0, 0.0, 0.0])
+    x, v, a = (Output(q, "p", [1.0, 0.0, 0.0], q)
+               for q in ("displacement", "velocity", "acceleration"))
+    assert frf_unit(F, x) == "m/N" and frf_unit(F, v) == "(m/s)/N"
+    assert frf_unit(F, a) == "(m/s^2)/N" and frf_unit(Mo, x) == "m/(N m)"
+    assert frf_unit(ag, a) == "(m/s^2)/(m/s^2)" and frf_unit(ag, x) == "m/(m/s^2)"
