@@ -287,12 +287,21 @@ def shapes_at(system, omega: float, multiplicity: int = 1, asm: Assembler = None
 
 
 @single_threaded
-def mode_shapes(result) -> list:
-    """All mode shapes of a :class:`~mstmm.eigen.ModalResult`, in order of frequency."""
+def mode_shapes(result, fmin_hz: float = 0.0) -> list:
+    """Mode shapes of a :class:`~mstmm.eigen.ModalResult`, in order of frequency.
+
+    Parameters
+    ----------
+    fmin_hz : float  [Hz]
+        Only the modes above this frequency (default: all).  The k-th shape returned is
+        then mode ``k + (number of modes at or below fmin_hz)`` of the result.
+    """
     asm = Assembler(result.system,
                     segments=beam_segments_for(result.system, 2 * np.pi * result.fmax_hz))
     out = []
     for r in result.roots:
+        if not r.frequency_hz > fmin_hz:
+            continue
         # constant scaling balanced around this root (the null vector is computed there)
         asm.equilibrate(np.linspace(0.8 * r.omega, 1.25 * r.omega, 5))
         out += shapes_at(result.system, r.omega, r.multiplicity, asm)

@@ -158,3 +158,14 @@ def test_frf_units():
     assert frf_unit(F, x) == "m/N" and frf_unit(F, v) == "(m/s)/N"
     assert frf_unit(F, a) == "(m/s^2)/N" and frf_unit(Mo, x) == "m/(N m)"
     assert frf_unit(ag, a) == "(m/s^2)/(m/s^2)" and frf_unit(ag, x) == "m/(m/s^2)"
+
+
+# ------------------------------------------------------ modes: shapes above fmin
+def test_mode_shapes_above_fmin_are_the_tail_of_all():
+    from mstmm.eigen import natural_frequencies
+    from mstmm.modes import mode_shapes
+    res = natural_frequencies(load_model(RBS), 20.0)
+    every, tail = mode_shapes(res), mode_shapes(res, fmin_hz=10.0)
+    assert [s.frequency_hz for s in tail] == [s.frequency_hz for s in every[2:]]
+    for a, b in zip(tail, every[2:]):
+        np.testing.assert_allclose(a.z, b.z, rtol=1e-12, atol=1e-12 * np.abs(b.z).max())
