@@ -26,8 +26,8 @@ def _rotation(rng) -> np.ndarray:
 
 
 def random_system(seed, n_bodies: int = 6, *, n_loops: int = 1, p_ground: float = 0.15,
-                  grounded: bool = True, mass=(5.0, 200.0), k=(1e5, 1e7),
-                  kr=(1e4, 1e6)) -> System:
+                  grounded: bool = True, chain: bool = False, mass=(5.0, 200.0),
+                  k=(1e5, 1e7), kr=(1e4, 1e6)) -> System:
     """A random system of ``n_bodies`` rigid bodies.
 
     Parameters
@@ -37,6 +37,8 @@ def random_system(seed, n_bodies: int = 6, *, n_loops: int = 1, p_ground: float 
         Extra hinges that close loops (between two bodies, or a body and the ground).
     p_ground : float
         Probability that a body's tree hinge goes to the ground (a new part).
+    chain : bool
+        Every body hangs from the previous one (the deepest tree; ``p_ground`` unused).
     grounded : bool
         ``False``: no hinge to the ground at all (a free-floating system with six
         rigid-body modes).
@@ -71,6 +73,8 @@ def random_system(seed, n_bodies: int = 6, *, n_loops: int = 1, p_ground: float 
     for i in range(n_bodies):
         if i == 0:
             to = GROUND if grounded else None
+        elif chain:
+            to = i
         else:
             to = GROUND if (grounded and rng.random() < p_ground) else int(rng.integers(1, i + 1))
         if to is None:
