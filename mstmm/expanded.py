@@ -143,9 +143,12 @@ class ExpandedMatrix:
                 return b.offset, P
             return col[eid], np.eye(12)
 
+        self._input_maps = {}
         for eid in topo.order:
             oe = topo.elements[eid]
             el = system.by_id[eid]
+            # where the state at every input end comes from (for mode shapes)
+            self._input_maps[eid] = [source(ie) for ie in oe.inputs]
             if eid in elim:
                 U = hinge_matrix(el, np.zeros(1))[0]
                 sc, SP = source(oe.inputs[0])
@@ -163,6 +166,8 @@ class ExpandedMatrix:
                 k = segments.get(eid, 1)
                 s_len = el.length / k
                 sc, SP = source(oe.inputs[0])
+                self._input_maps[eid] += [(interior[eid] + 12 * j, np.eye(12))
+                                          for j in range(k - 1)]
                 for j in range(k):
                     if j < k - 1:
                         tc, TP = interior[eid] + 12 * j, np.eye(12)
@@ -353,3 +358,35 @@ class ExpandedMatrix:
         """Singular values of the dense scaled matrix (for multiplicities; costly)."""
         self.evaluations += 1
         return scipy.linalg.svd(self.dense(omega), compute_uv=False, check_finite=False)
+
+    # ------------------------------------------------------------------ shapes
+    def states(self, x: np.ndarray) -> dict:
+        """Element id -> state vectors at its input ends (then, for a split beam, at the
+        start of every further segment), from a solution ``x`` of the unknowns."""
+        return {eid: [P @ x[c:c + P.shape[1]] for c, P in maps]
+                for eid, maps in self._input_maps.items()}
+
+    def null_vectors(self, omega: float, multiplicity: int = 1,
+                     iterations: int = 3) -> np.ndarray:
+        """Null space of ``A(omega)`` at a root: ``multiplicity`` unknown vectors
+        (physical units), by inverse iteration on ``A^T A`` with the sparse LU at the
+        root (the right singular vectors of the smallest singular values).
+
+        Returns
+        -------
+        ndarray, shape (n, multiplicity)
+        """
+        try:
+            lu = splu(self.matrix(float(omega)), permc_spec="NATURAL",
+                      diag_pivot_thresh=1.0)
+        except RuntimeError:        # exactly singular: a shift well below the root error
+            lu = splu(self.matrix(float(omega) * (1 + 1e-11)), permc_spec="NATURAL",
+                      diag_pivot_thresh=1.0)
+        rng = np.random.default_rng(0)
+        Y = rng.standard_normal((self.n, multiplicity))
+        for _ in range(iterations):
+            # inverse iteration on A^T A (singular vectors; A itself is not normal, and
+            # plain inverse iteration converges only at the ratio of its eigenvalues)
+            Y = lu.solve(lu.solve(Y, trans="T"))
+            Y, _ = np.linalg.qr(Y)
+        return Y * (self.col_scale * self.eq_cols)[:, None]

@@ -250,23 +250,35 @@ def inner_stiffness(a: ModeShape, b: ModeShape) -> float:
 
 
 @single_threaded
-def shapes_at(system, omega: float, multiplicity: int = 1, asm: Assembler = None) -> list:
+def shapes_at(system, omega: float, multiplicity: int = 1, asm=None) -> list:
     """Mode shape(s) at a natural frequency ``omega`` [rad/s], unit modal mass.
 
-    For a repeated root the ``multiplicity`` null vectors are orthonormalised with
-    Gram-Schmidt in the augmented inner product ``<M V, W>``.
+    The null vector of the sparse characteristic matrix (:mod:`mstmm.expanded`, inverse
+    iteration with its LU) holds the state at every connection; ``asm`` may be that
+    :class:`~mstmm.expanded.ExpandedMatrix` (reused across roots) or, for the condensed
+    ``U_bar`` of eq. 15, an :class:`~mstmm.assembly.Assembler` (its SVD null vector, as in
+    the paper).  For a repeated root the ``multiplicity`` null vectors are orthonormalised
+    with Gram-Schmidt in the augmented inner product ``<M V, W>``.
     """
-    asm = asm or Assembler(system)
-    S = asm.scaled_matrix(np.array([omega]))[0]
-    _, _, Vh = scipy.linalg.svd(S, check_finite=False)
-    cs = asm.column_scales()
-    Zs = (Vh[-multiplicity:].T * cs[:, None])          # (n, m)
-    ev = asm.evaluate(np.array([omega]), keep=True)
+    from mstmm.expanded import ExpandedMatrix
+    asm = asm if asm is not None else ExpandedMatrix(
+        system, segments=beam_segments_for(system, omega))
     raw = []
-    for j in range(multiplicity):
-        z = Zs[:, j]
-        inputs = {eid: [T[0] @ z for T in Ts] for eid, Ts in ev.inputs.items()}
-        raw.append(ModeShape(system, float(omega), z, inputs))
+    if isinstance(asm, ExpandedMatrix):
+        X = asm.null_vectors(omega, multiplicity)
+        nb = asm.n_boundary
+        for j in range(multiplicity):
+            raw.append(ModeShape(system, float(omega), X[:nb, j], asm.states(X[:, j])))
+    else:
+        S = asm.scaled_matrix(np.array([omega]))[0]
+        _, _, Vh = scipy.linalg.svd(S, check_finite=False)
+        cs = asm.column_scales()
+        Zs = (Vh[-multiplicity:].T * cs[:, None])          # (n, m)
+        ev = asm.evaluate(np.array([omega]), keep=True)
+        for j in range(multiplicity):
+            z = Zs[:, j]
+            inputs = {eid: [T[0] @ z for T in Ts] for eid, Ts in ev.inputs.items()}
+            raw.append(ModeShape(system, float(omega), z, inputs))
     shapes = []
     for sh in raw:                    # Gram-Schmidt in <M ., .>
         for q in shapes:
@@ -296,13 +308,14 @@ def mode_shapes(result, fmin_hz: float = 0.0) -> list:
         Only the modes above this frequency (default: all).  The k-th shape returned is
         then mode ``k + (number of modes at or below fmin_hz)`` of the result.
     """
-    asm = Assembler(result.system,
-                    segments=beam_segments_for(result.system, 2 * np.pi * result.fmax_hz))
+    from mstmm.expanded import ExpandedMatrix
+    ex = ExpandedMatrix(result.system,
+                        segments=beam_segments_for(result.system, 2 * np.pi * result.fmax_hz))
+    wmax = 2 * np.pi * result.fmax_hz
+    ex.equilibrate(np.geomspace(max(2 * np.pi * result.fmin_hz, 1e-3 * wmax), wmax, 7))
     out = []
     for r in result.roots:
         if not r.frequency_hz > fmin_hz:
             continue
-        # constant scaling balanced around this root (the null vector is computed there)
-        asm.equilibrate(np.linspace(0.8 * r.omega, 1.25 * r.omega, 5))
-        out += shapes_at(result.system, r.omega, r.multiplicity, asm)
+        out += shapes_at(result.system, r.omega, r.multiplicity, ex)
     return out
