@@ -3,9 +3,12 @@
 Model: a random 20-body tree of rigid bodies and hinges, closed by two extra hinges
 (two loops), with one Euler-Bernoulli beam hanging from it.  Figures printed:
 
-* wall time for all modes below 2 kHz (MSTMM search incl. verification),
-* cost per frequency point of building and of factorising ``U_bar`` (batched),
+* wall time for all modes below 2 kHz (MSTMM search incl. its oracle and checks, the
+  minimum of 3 runs), determinant evaluations per mode, and the full search for
+  comparison,
+* the cost of one determinant evaluation (sparse matrix and LU),
 * ``scipy.linalg.eigh`` on the global M, K of the same model (beam as 24 FE elements),
+  on one BLAS thread (a multi-threaded eigh on a loaded machine swung 10 ms - 3.7 s),
 * the machine it ran on.
 
 Run: ``python benchmarks/bench_eigen.py``.  Not a test: timings on shared machines are
@@ -22,7 +25,8 @@ import numpy as np
 import scipy.linalg
 
 from mstmm import Beam, Hinge, RigidBody, System
-from mstmm.assembly import Assembler
+from mstmm.assembly import beam_segments_for
+from mstmm.expanded import ExpandedMatrix
 from mstmm.eigen import natural_frequencies
 from mstmm.global_form import GlobalModel
 
@@ -52,48 +56,58 @@ def build(n_bodies=20, seed=7) -> System:
     return System(tuple(els), name="bench tree")
 
 
+def _best(fn, repeat=3):
+    """Minimum wall time of ``repeat`` runs (and the last result)."""
+    best, out = np.inf, None
+    for _ in range(repeat):
+        t = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t)
+    return best, out
+
+
 def main():
     system = build()
-    topo = system.topology
     print(f"machine: {platform.node()} {platform.machine()} {platform.processor() or ''} "
           f"cpus={os.cpu_count()} python={platform.python_version()} numpy={np.__version__} "
           f"scipy={scipy.__version__}")
+    ex = ExpandedMatrix(system, segments=beam_segments_for(system, 2 * np.pi * 2000))
     print(f"model: {len(system.bodies)} bodies, {len(system.hinges)} hinges, "
-          f"{len(topo.cuts)} cuts, reduced U_bar {topo.n_rows} x {topo.n_unknowns}")
-    t = time.perf_counter()
-    res = natural_frequencies(system, fmax_hz=2000.0)
-    t_mstmm = time.perf_counter() - t
-    print(f"MSTMM: {len(res)} modes below 2 kHz in {t_mstmm:.3f} s "
-          f"(verified={res.verified}, independent count {res.expected_count}, "
-          f"grid {res.grid_points})")
-    asm = Assembler(system)
-    w = np.linspace(1.0, 2 * np.pi * 2000, 2048)
-    t = time.perf_counter()
-    U = asm.matrix(w)
-    t_build = (time.perf_counter() - t) / w.size
-    t = time.perf_counter()
-    np.linalg.slogdet(U)
-    t_lu = (time.perf_counter() - t) / w.size
-    t = time.perf_counter()
-    np.linalg.svd(U, compute_uv=False)
-    t_svd = (time.perf_counter() - t) / w.size
-    print(f"per frequency point (batched, 2048 points): build {t_build * 1e6:.1f} us, "
-          f"LU/slogdet {t_lu * 1e6:.1f} us, SVD {t_svd * 1e6:.1f} us")
-    t = time.perf_counter()
+          f"{len(system.topology.cuts)} cuts; sparse characteristic matrix {ex.n} x {ex.n}, "
+          f"{ex.nnz} nonzeros")
+    t_mstmm, res = _best(lambda: natural_frequencies(system, fmax_hz=2000.0))
+    print(f"MSTMM: {len(res)} modes below 2 kHz in {t_mstmm:.3f} s (min of 3; "
+          f"{res.path}, verified={res.verified}, independent count {res.expected_count}), "
+          f"{res.evaluations} determinant evaluations = {res.evaluations / len(res):.2f} "
+          f"per mode (+{res.count_evaluations} complex for the argument count)")
+    t_full, full = _best(lambda: natural_frequencies(system, fmax_hz=2000.0, seeded=False),
+                         repeat=1)
+    print(f"full search (the fallback): {t_full:.3f} s, {full.evaluations} evaluations; "
+          f"max difference to the seeded roots "
+          f"{np.max(np.abs(full.frequencies_hz - res.frequencies_hz) / res.frequencies_hz):.1e}")
+    w = np.linspace(1.0, 2 * np.pi * 2000, 400)
+    with single_threaded_ctx():
+        t = time.perf_counter()
+        ex.slogdet_many(w)
+        t_eval = (time.perf_counter() - t) / w.size
+    print(f"one determinant evaluation (build + sparse LU): {t_eval * 1e3:.3f} ms")
     gm = GlobalModel(system, beam_elements=24)
-    t_asm = time.perf_counter() - t
-    t = time.perf_counter()
-    ev = scipy.linalg.eigh(gm.K, gm.M, eigvals_only=True)
-    t_eigh = time.perf_counter() - t
+    with single_threaded_ctx():
+        t_eigh, ev = _best(lambda: scipy.linalg.eigh(gm.K, gm.M, eigvals_only=True))
     f_glob = np.sqrt(np.clip(ev, 0, None)) / (2 * np.pi)
     n_glob = int(np.sum(f_glob <= 2000.0))
-    print(f"global formulation: n = {gm.M.shape[0]} dof, assembly {t_asm:.3f} s, "
-          f"scipy.linalg.eigh {t_eigh * 1e3:.2f} ms, {n_glob} modes below 2 kHz")
+    print(f"global formulation: n = {gm.M.shape[0]} dof, scipy.linalg.eigh (one BLAS "
+          f"thread, min of 3) {t_eigh * 1e3:.2f} ms, {n_glob} modes below 2 kHz")
     f_m = res.frequencies_hz
     k = min(f_m.size, n_glob)
     print(f"max relative difference of the first {k} frequencies: "
           f"{np.max(np.abs(f_m[:k] - f_glob[:k]) / f_glob[:k]):.2e} (beam FE error included)")
-    print(f"ratio MSTMM search / eigh: {t_mstmm / t_eigh:.0f}x")
+    print(f"ratio MSTMM search / eigh: {t_mstmm / t_eigh:.0f}x  (target <= 100x)")
+
+
+def single_threaded_ctx():
+    from threadpoolctl import threadpool_limits
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 if __name__ == "__main__":

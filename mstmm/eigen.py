@@ -468,17 +468,25 @@ def seeded_search(finder: RootFinder, oracle_w, wmin: float, wmax: float, *,
     return [r for _, r in roots]
 
 
-def _check_counts(finder, cl, cuts):
-    """The argument-principle count of every bracket must equal its cluster size."""
+def _check_counts(finder, cl, cuts, only=None):
+    """The argument-principle count of every bracket (or of those in ``only``) must
+    equal its cluster size.  Contiguous runs of brackets share their contour sides."""
     heights = 0.5 * np.minimum(np.diff(cuts)[:-1], np.diff(cuts)[1:]) \
         if cuts.size > 2 else np.array([])
     h = np.concatenate([[0.5 * min(cuts[1] - cuts[0], cuts[0])], heights,
                         [0.5 * (cuts[-1] - cuts[-2])]])
-    got = finder.argument_counts(cuts, h)
-    for i, (w0, m) in enumerate(cl):
-        if abs(got[i] - m) > 0.25:
-            raise SeedFailure(f"bracket {i + 1} ({w0 / TWO_PI:.6g} Hz): the argument "
-                              f"principle counts {got[i]:.3g} roots, the oracle {m}")
+    idx = np.arange(len(cl)) if only is None else np.asarray(sorted(only), int)
+    if idx.size == 0:
+        return
+    runs = np.split(idx, np.nonzero(np.diff(idx) > 1)[0] + 1)
+    for run in runs:
+        a, b = int(run[0]), int(run[-1])
+        got = finder.argument_counts(cuts[a:b + 2], h[a:b + 2])
+        for i, g in zip(range(a, b + 1), got):
+            w0, m = cl[i]
+            if abs(g - m) > 0.25:
+                raise SeedFailure(f"bracket {i + 1} ({w0 / TWO_PI:.6g} Hz): the argument "
+                                  f"principle counts {g:.3g} roots, the oracle {m}")
 
 
 def _cuts(oracle_w, wmin, wmax):
@@ -486,25 +494,29 @@ def _cuts(oracle_w, wmin, wmax):
     return np.concatenate([[wmin], np.sqrt(centres[:-1] * centres[1:]), [wmax]])
 
 
-def fe_consistent(oracle_w, roots, wmin, wmax, share: float = 0.1) -> bool:
-    """Whether a finite-element oracle is close enough to the roots to be trusted.
+def fe_inconsistent(oracle_w, roots, wmin, wmax, share: float = 0.1,
+                    round_off: float = 1e-6):
+    """Brackets in which a finite-element oracle cannot be trusted to count.
 
     The FE estimate (consistent mass, the same Euler-Bernoulli beams) is a Rayleigh-Ritz
-    upper bound of every eigenvalue.  When every oracle value lies above its root by
-    less than ``share`` of the distance from the root to its bracket's cut points, an
-    unseen pair of roots in a bracket would need FE partners within that distance of a
-    cut point, which the brackets exclude; the argument count is then not needed.
+    upper bound of every eigenvalue (up to the oracle's round-off).  When an oracle value
+    lies above its root by less than ``share`` of the distance from the root to its
+    bracket's cut points, an unseen pair of roots in that bracket would need FE partners
+    within that distance of a cut point, which the brackets exclude.  Returns the indices
+    of the brackets where this does not hold (they need the argument count), or ``None``
+    when the roots do not pair with the clusters at all.
     """
     cl = clusters([w for w in oracle_w if wmin < w <= wmax])
-    found = [r.omega for r in roots for _ in range(r.multiplicity)]
-    if len(found) != sum(m for _, m in cl) or not cl:
-        return False
+    if len(roots) != len(cl) or any(r.multiplicity != m for r, (_, m) in zip(roots, cl)):
+        return None
+    if not cl:
+        return []
     centres = np.array([c for c, _ in cl])
     cuts = np.concatenate([[wmin], np.sqrt(centres[:-1] * centres[1:]), [wmax]])
     w = np.array([r.omega for r in roots])
     dev = (centres - w) / w
     room = np.minimum(w - cuts[:-1], cuts[1:] - w) / w
-    return bool(np.all(dev > -1e-9) and np.all(dev < share * room))
+    return np.nonzero((dev < -round_off) | (dev > share * room))[0].tolist()
 
 
 def _narrow(finder, brackets, seeds, steps=(1e-4, 1e-2)):
@@ -606,13 +618,15 @@ def natural_frequencies(system, fmax_hz: float, fmin_hz: float = 0.0, *,
                                   count=count == "argument",
                                   probe=1e-6 if has_beams else 1e-9)
             if use_count and count == "auto":
-                if fe_consistent(TWO_PI * oracle, roots, wmin, wmax):
-                    notes.append("FE estimate within a tenth of every bracket above its "
-                                 "root (a Rayleigh-Ritz upper bound): counted by it")
-                else:
-                    _check_counts(finder, clusters([w for w in TWO_PI * oracle
-                                                    if wmin < w <= wmax]),
-                                  _cuts(TWO_PI * oracle, wmin, wmax))
+                bad = fe_inconsistent(TWO_PI * oracle, roots, wmin, wmax)
+                cl = clusters([w for w in TWO_PI * oracle if wmin < w <= wmax])
+                if bad is None:
+                    bad = list(range(len(cl)))
+                _check_counts(finder, cl, _cuts(TWO_PI * oracle, wmin, wmax), only=bad)
+                notes.append(f"FE estimate a tight upper bound in {len(cl) - len(bad)} of "
+                             f"{len(cl)} brackets; the argument principle counted the "
+                             f"other {len(bad)}")
+                if len(bad) == len(cl):
                     arg_count = int(sum(r.multiplicity for r in roots))
             elif use_count:
                 arg_count = int(sum(r.multiplicity for r in roots))

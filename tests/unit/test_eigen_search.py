@@ -267,13 +267,15 @@ def test_without_oracle_the_argument_count_checks_the_full_search():
 def test_auto_count_runs_where_the_fe_oracle_is_not_a_tight_upper_bound(monkeypatch):
     s = load_model(examples_dir() / "cantilever_beam.toml")
     res = natural_frequencies(s, 1200.0)
-    assert res.count_evaluations == 0 and any("upper bound" in n for n in res.notes)
+    assert res.count_evaluations == 0 and any("upper bound in 10 of 10" in n for n in res.notes)
     true = GlobalModel(s, beam_elements=24).frequencies_hz
-    # an oracle below the roots (not an upper bound): the argument count must run
+    # an oracle below the roots (not an upper bound): the argument count must run in
+    # those brackets
     monkeypatch.setattr(GlobalModel, "frequencies_hz",
                         lambda self, fmax_hz=None, fmin_hz=0.0:
                         true(fmax_hz, fmin_hz) * (1 - 1e-4))
     res2 = natural_frequencies(s, 1200.0)
     assert res2.path == "seeded" and res2.verified
-    assert res2.count_evaluations > 0 and res2.argument_count == len(res2)
+    assert res2.count_evaluations > 0
+    assert any("the argument principle counted the other" in n for n in res2.notes)
     np.testing.assert_allclose(res2.frequencies_hz, res.frequencies_hz, rtol=1e-11)
