@@ -45,7 +45,6 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 from mstmm._blas import single_threaded
 from mstmm.assembly import beam_segments_for
@@ -206,6 +205,7 @@ class RootFinder:
     def minimum(self, a, b, how="minimum"):
         """A root of even multiplicity in ``[a, b]`` as the minimum of ``sigma_min``
         (sign tests cannot see it); ``None`` if the minimum is not a root."""
+        from scipy.optimize import minimize_scalar      # rare path; a slow import
         res = minimize_scalar(self.sigma_min, bounds=(a, b), method="bounded",
                               options={"xatol": 1e-13 * b, "maxiter": 500})
         m, smin = self.multiplicity(res.x)

@@ -18,6 +18,7 @@ motion, so ``K_s = omega_s^2 M_s`` (eq. 23) is a genuine check.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -33,16 +34,29 @@ from mstmm.transfer import beam_frame, beam_states_along
 DIRS = ("x", "y", "z", "rx", "ry", "rz")
 
 
+_SQRTM = {}
+
+
 def _sqrtm_psd(J):
-    w, V = np.linalg.eigh(J)
-    return (V * np.sqrt(np.clip(w, 0, None))) @ V.T
+    """Symmetric square root of an inertia tensor (cached: the same few bodies' tensors
+    are needed for every mode)."""
+    key = np.asarray(J, dtype=float).tobytes()
+    if key not in _SQRTM:
+        w, V = np.linalg.eigh(J)
+        _SQRTM[key] = (V * np.sqrt(np.clip(w, 0, None))) @ V.T
+    return _SQRTM[key]
+
+
+@functools.lru_cache(maxsize=64)
+def _leggauss(ng: int):
+    return np.polynomial.legendre.leggauss(ng)
 
 
 def _gauss(beam: Beam, omega: float):
     EI = beam.E * min(beam.Iy, beam.Iz)
     bl = (omega ** 2 * beam.rho * beam.A / EI) ** 0.25 * beam.length if beam.rho > 0 else 0.0
     ng = int(16 + 4 * np.ceil(bl))
-    x, w = np.polynomial.legendre.leggauss(ng)
+    x, w = _leggauss(ng)
     L = beam.length
     return 0.5 * L * (x + 1.0), 0.5 * L * w
 
