@@ -69,7 +69,7 @@ def random_system(seed, n_bodies: int = 6, *, n_loops: int = 1, p_ground: float 
         return Hinge(hid, between=(a, b), name=f"hinge {hid}", at=at, k=ks, kr=krs,
                      frame=_rotation(rng))
 
-    hid = 100
+    hid = 100 if n_bodies < 100 else 10 ** len(str(n_bodies))   # above every body id
     for i in range(n_bodies):
         if i == 0:
             to = GROUND if grounded else None
