@@ -246,6 +246,7 @@ class ExpandedMatrix:
         self.eq_rows = np.ones(self.n)
         self.eq_cols = np.ones(self.n)
         self._identity = np.arange(self.n)
+        self._templates = {}
         self.evaluations = 0
 
     def equilibrate(self, omega_samples, iterations: int = 10) -> None:
@@ -321,7 +322,14 @@ class ExpandedMatrix:
         """Scaled sparse ``A(omega)`` (CSC): columns times the unknowns' physical scales,
         rows divided by the equations' (positive constants: the same roots and signs)."""
         d = self.data(omega)
-        return sp.csc_matrix((d, self._indices, self._indptr), shape=(self.n, self.n))
+        key = d.dtype.char
+        tpl = self._templates.get(key)
+        if tpl is None:               # built (and checked) once per dtype, then refilled
+            tpl = sp.csc_matrix((d, self._indices, self._indptr), shape=(self.n, self.n))
+            self._templates[key] = tpl
+        else:
+            tpl.data = d
+        return tpl
 
     def dense(self, omega) -> np.ndarray:
         return self.matrix(omega).toarray()
