@@ -251,13 +251,11 @@ def test_stiffer_tool_holder_resolves_inside_the_fmu(ufcmt_dir, tmp_path, capsys
 
 _DIRECT_CASES = [("Fz", f) for f in (35.0, 150.0, 420.0, 760.0)] + \
     [("Fx", f) for f in (150.0, 760.0)] + [("ag_x", f) for f in (35.0, 130.0, 420.0)] + \
-    [("ag_z", f) for f in (35.0, 130.0)] + [
-    pytest.param("ag_z", 420.0, marks=pytest.mark.xfail(strict=True, reason=(
-        "vertical ground excitation above the 10 Hz isolation: tool tip and workpiece "
-        "both move ~ -a/w^2 relative to the ground and their difference is ~1e-4 of it "
-        "at 420 Hz (5e4 times smaller at 760 Hz); the modal sums carry that common mode, "
-        "and the differential part is off by 1.3e-3 (420 Hz) to 9e-2 (760 Hz) against "
-        "the direct and the global FE solution, more than the truncation bound; docs/fmu.md")))]
+    [("ag_z", f) for f in (35.0, 130.0, 420.0, 760.0)]
+# ag_z at 420 and 760 Hz was a strict xfail until the mode shapes came from the sparse
+# characteristic matrix (mstmm.expanded): the shapes from the condensed U_bar carried
+# an error of 1.3e-3 (420 Hz) to 9e-2 (760 Hz) in the small difference of the tool-tip
+# and workpiece motions (both ~ -a/w^2 relative to the ground), now 1.5e-7.
 
 
 @pytest.mark.parametrize("inp, f_hz", _DIRECT_CASES)
