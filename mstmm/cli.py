@@ -142,14 +142,21 @@ class ModesRun:
                          f"(0, {self.fmax_hz:g}] Hz; the band {band} holds {held}")
 
 
-def solve_modes(system, fmax_hz: float, fmin_hz: float = 0.0) -> ModesRun:
+def solve_modes(system, fmax_hz: float, fmin_hz: float = 0.0, *, verify: bool = True,
+                count: str = "auto") -> ModesRun:
     """Solve ``(0, fmax_hz]`` once, number all modes, keep those above ``fmin_hz``."""
     from mstmm.classify import classify
     from mstmm.eigen import natural_frequencies
     from mstmm.modes import mode_shapes
     check_band(fmin_hz, fmax_hz)
     t0 = time.perf_counter()
-    res = natural_frequencies(system, fmax_hz)
+    n_el = len(system.elements)
+    if n_el > 300:
+        log.warning("%s: %d elements; solving (0, %g] Hz%s", system.name, n_el, fmax_hz,
+                    "" if verify else " without the oracle (full search)")
+    res = natural_frequencies(system, fmax_hz, verify=verify, count=count)
+    log.info("%d modes, %d determinant evaluations, %.2f s (%s)", len(res),
+             res.evaluations, res.elapsed_s, res.path)
     numbers = [n for n, f in enumerate(res.frequencies_hz, start=1) if f > fmin_hz]
     shapes = mode_shapes(res, fmin_hz=fmin_hz)
     if len(shapes) != len(numbers):                  # pragma: no cover (an invariant)
@@ -185,6 +192,9 @@ def modes_document(run: ModesRun) -> dict:
         "independent_count": res.expected_count,
         "notes": list(res.notes),
         "evaluations": int(res.evaluations),
+        "count_evaluations": int(res.count_evaluations),
+        "search": res.path,
+        "rigid_body_modes": int(res.rigid_body_modes),
         "elapsed_s": run.elapsed_s,
         "units": MODES_UNITS,
     }
@@ -236,7 +246,8 @@ def _cmd_modes(args):
     if args.plot and min(args.plot) < 1:
         raise UsageError(f"--plot takes mode numbers >= 1, got {min(args.plot)}")
     system = _load(args.model)
-    run = solve_modes(system, args.fmax, args.fmin)
+    run = solve_modes(system, args.fmax, args.fmin, verify=not args.no_verify,
+                      count=args.count)
     doc = modes_document(run)
     if args.plot:
         doc["plots"] = plot_modes(run, args.plot, args.out)
@@ -487,6 +498,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--topology", action="store_true",
                    help="draw the topology figure, OUT/topology.png")
     p.add_argument("--out", default="out", help="directory for pictures")
+    p.add_argument("--count", choices=("auto", "argument", "oracle"), default="auto",
+                   help="independent count of the roots: auto = the global M/K oracle, "
+                        "plus the argument principle where a beam's FE estimate is not a "
+                        "tight bound; argument = the argument principle everywhere; "
+                        "oracle = the oracle alone (docs/eigen.md)")
+    p.add_argument("--no-verify", action="store_true",
+                   help="no global M/K oracle (for very large models): the full search, "
+                        "checked by the argument-principle count")
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.set_defaults(func=_cmd_modes)
 

@@ -591,3 +591,23 @@ def test_doc_command_works(where, argv, capsys, monkeypatch, tmp_path):
         _strict_json(out)
     else:
         assert out.strip()
+
+
+def test_modes_json_reports_the_search(capsys):
+    # issue 8: evaluations (and the complex ones of the argument count), which path ran,
+    # and the rigid-body modes a free-floating model leaves out of the band
+    rc, out, _ = _run(capsys, ["modes", "--model", str(_example("free_free_beam")), "--json"])
+    doc = json.loads(out)
+    assert rc == 0 and doc["search"] == "seeded" and doc["rigid_body_modes"] == 6
+    # a beam's FE seeds miss their 1e-6 probes and need narrowing: 8.5 per mode here
+    assert doc["evaluations"] <= 10 * len(doc["modes"])
+    rc, out, _ = _run(capsys, ["modes", "--model", str(_example("free_free_beam")), "--json",
+                               "--no-verify"])
+    doc2 = json.loads(out)
+    assert rc == 0 and doc2["search"] == "full search" and doc2["verified_count"]
+    assert doc2["independent_count"] is None and doc2["count_evaluations"] > 0
+    np.testing.assert_allclose([m["frequency_hz"] for m in doc2["modes"]],
+                               [m["frequency_hz"] for m in doc["modes"]], rtol=1e-11)
+    rc, out, _ = _run(capsys, ["modes", "--model", str(_example("free_free_beam")), "--json",
+                               "--count", "argument"])
+    assert json.loads(out)["count_evaluations"] > 0
