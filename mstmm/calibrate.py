@@ -6,7 +6,17 @@ z stiffness of hinges 38 and 40"), prior 1, bounded to keep them physical.  The 
     sum_i w_i ((f_i(theta) - f_i^test) / f_i^test)^2 + lambda sum_j (ln theta_j)^2
 
 (Tikhonov regularisation toward the prior), minimised in ``ln theta`` with
-``scipy.optimize.least_squares`` (trust-region reflective, bounds).
+``scipy.optimize.least_squares`` (dogbox trust region with bounds, Jacobian-scaled).
+
+Each evaluation reuses the prior's assembly and constraint elimination: factors that
+enter the matrices linearly (hinge stiffnesses, body masses and inertias, beam moduli)
+add ``(theta - 1) U`` with ``U`` built once, the others (centre-of-mass position, mass
+moved along an arm, and what shares an element with them) have just their elements
+rebuilt.  The Jacobian is analytic: eigenvalue sensitivities
+``d lambda = phi^T (dK - lambda dM) phi`` of the mass-normalised modes and, for the
+shape targets, eigenvector sensitivities (Nelson's bordered system).  About 150
+evaluations instead of ~1600 eigen solves of a finite-difference Jacobian
+(``benchmarks/bench_calibrate.py``).
 
 Mode pairing cannot swap modes: the first ``n`` model modes are paired in order with the
 ``n`` measured ones (a one-sided penalty keeps every other mode above the band); after
@@ -33,8 +43,10 @@ from pathlib import Path
 from typing import Optional
 
 import numpy as np
+import scipy.sparse as sp
 
 from mstmm._blas import single_threaded
+from scipy.linalg import lu_factor, lu_solve
 from scipy.optimize import least_squares, linear_sum_assignment
 
 from mstmm.elements import Beam, Hinge, ModelError, RigidBody
@@ -129,14 +141,217 @@ _DOF_DIRS = {"r_x": "x", "r_y": "y", "r_z": "z",
 
 
 def _modes(system, n, beam_elements):
+    """The first ``n`` elastic modes of ``system``: ``f, V, M_full V, M_full``."""
     gm = GlobalModel(system, beam_elements=beam_elements)
-    f, V = gm.eig()
-    keep = f > 0.0          # rigid-body modes of an ungrounded model are exactly 0
-    f, V = f[keep], V[:, keep]
-    m = min(V.shape[1], n)
-    W = gm.M_full @ V[:, :m]
+    sol = _solution(gm, n)
     _modes.labels = gm.dof_labels
-    return f[:m], V[:, :m], W, gm.M_full
+    return sol.f, sol.V, sol.W, sol.M_full
+
+
+@dataclass
+class _Solution:
+    """Eigen solution of one parameter state (what the residual and Jacobian need)."""
+
+    gm: GlobalModel
+    f: np.ndarray            # (m,) elastic frequencies [Hz], ascending
+    lam: np.ndarray          # (m,) omega^2
+    phi_r: np.ndarray        # (n_red, m) mass-normalised reduced modes
+    phi_i: np.ndarray        # (n_full, m) internal full coordinates
+    V: np.ndarray            # (n_full, m) full DOFs
+    W: np.ndarray            # M_full @ V
+    M_full: object           # sparse (n_full, n_full)
+
+
+def _solution(gm, n) -> _Solution:
+    rigid = 0 if gm.grounded else 6
+    res = gm.lowest(n + rigid)
+    keep = slice(rigid, None)                # rigid-body modes are exactly 0: not paired
+    phi_r = res.modes_reduced[:, keep]
+    phi_i = gm.basis_internal @ phi_r
+    V = gm.internal_to_full(phi_i)
+    Mf = gm.M_full_sparse
+    return _Solution(gm, res.frequencies_hz[keep], res.eigenvalues[keep], phi_r, phi_i, V,
+                     Mf @ V, Mf)
+
+
+_LINEAR_FIELDS = {Hinge: ("k", "kr", "c", "cr"), RigidBody: ("mass", "inertia"),
+                  Beam: ("E",)}
+
+
+class _Stack:
+    """Sparse matrices on one union pattern: ``combine(c) = sum_j c_j U_j`` at the cost
+    of one dense product and one sparse construction."""
+
+    def __init__(self, mats):
+        coo = [sp.coo_array(U) for U in mats]
+        n = mats[0].shape
+        r = np.concatenate([c.row for c in coo])
+        c_ = np.concatenate([c.col for c in coo])
+        key = r.astype(np.int64) * n[1] + c_
+        self.keys, inv = np.unique(key, return_inverse=True)
+        self.rows, self.cols = self.keys // n[1], self.keys % n[1]
+        owner = np.concatenate([np.full(c.nnz, j) for j, c in enumerate(coo)])
+        self.table = np.zeros((self.keys.size, len(mats)))
+        np.add.at(self.table, (inv, owner), np.concatenate([c.data for c in coo]))
+        self.shape = n
+
+    def combine(self, coef):
+        return sp.csr_array((self.table @ coef, (self.rows, self.cols)), shape=self.shape)
+
+
+class _Evaluator:
+    """The model at parameter factors ``theta = exp(x)``, reusing the prior's assembly
+    and constraint elimination.
+
+    A parameter is *linear* when it scales element fields that enter the matrices
+    linearly (hinge ``k kr c cr`` components, a body's ``mass`` or ``inertia``, a beam's
+    ``E``) and nothing else touches those fields or moves those elements (no other
+    parameter on the same hinge component or body, no ``cm`` parameter on a body the
+    hinge is attached to): its matrices are ``K = K_1 + (theta - 1) U`` with ``U`` (and
+    the same for ``M``, ``C``) built once, and ``dK / d ln theta = theta U`` exactly.
+    The other parameters (``cm``, ``arm_inertia`` and whatever shares an element with
+    them) have their elements rebuilt at every evaluation
+    (:meth:`GlobalModel.with_elements`), and their element-matrix derivatives are
+    central differences of those elements' own matrices (step ``H`` in ``ln theta``; no
+    eigen solve), accurate to ~1e-9.
+    """
+
+    H = 1e-4
+
+    def __init__(self, system, params, beam_elements, n_modes):
+        self.system = system
+        self.params = list(params)
+        self.n_modes = n_modes
+        self.gm0 = GlobalModel(system, beam_elements=beam_elements)
+        self.labels = self.gm0.dof_labels
+        by_id = system.by_id
+        cm_bodies = {eid for p in self.params for eid, fld, _ in p.targets if fld == "cm"}
+        uses = {}                            # (element, field, component) -> params
+        for j, p in enumerate(self.params):
+            for eid, fld, idx in p.targets:
+                el = by_id[eid]
+                comps = [idx] if idx is not None else [None]
+                if isinstance(el, RigidBody) or fld == "E":
+                    comps = [None]           # a body's (beam's) fields interact
+                for c in comps:
+                    uses.setdefault((eid, None if not isinstance(el, Hinge) else fld, c),
+                                    set()).add(j)
+        for (eid, fld, c), js in list(uses.items()):
+            if isinstance(by_id[eid], Hinge) and c is None:     # all components
+                for c2 in range(3):
+                    uses.setdefault((eid, fld, c2), set()).update(js)
+        self.linear = []
+        for j, p in enumerate(self.params):
+            ok = True
+            for eid, fld, idx in p.targets:
+                el = by_id[eid]
+                if fld not in _LINEAR_FIELDS.get(type(el), ()):
+                    ok = False
+                elif isinstance(el, Hinge) and (set(el.between) & cm_bodies):
+                    ok = False
+                else:
+                    keys = [(eid, None if not isinstance(el, Hinge) else fld, c)
+                            for c in ([idx] if isinstance(el, Hinge) and idx is not None
+                                      else ([None, 0, 1, 2] if isinstance(el, Hinge)
+                                            else [None]))]
+                    if any(uses.get(k, {j}) != {j} for k in keys):
+                        ok = False
+            self.linear.append(ok)
+        # linear parameters: U_j = d(K, M, C) / d theta_j, exact for a linear map
+        self.U = {}
+        for j, p in enumerate(self.params):
+            if not self.linear[j]:
+                continue
+            terms = []
+            for eid in sorted({eid for eid, _, _ in p.targets}):
+                el = by_id[eid]
+                hi, lo = el, el
+                for e2, fld, idx in p.targets:
+                    if e2 == eid:
+                        hi = _scaled(hi, fld, idx, 1.5, p.anchor)
+                        lo = _scaled(lo, fld, idx, 0.5, p.anchor)
+                terms += [(1.0, hi, None), (-1.0, lo, None)]
+            self.U[j] = self.gm0.element_combination(terms, damping=True)
+        self._stack = [_Stack([self.U[j][k] for j in self.U]) for k in range(3)] \
+            if self.U else None
+        self._lin = np.array(sorted(self.U), dtype=int)
+        # the other parameters: elements rebuilt at every evaluation
+        ids = {eid for j, p in enumerate(self.params) if not self.linear[j]
+               for eid, _, _ in p.targets}
+        self.touched = [el.id for el in system.elements if el.id in ids]
+        # per parameter: the elements whose matrices it changes (a cm target moves the
+        # points of every hinge on that body)
+        self.affects = []
+        for p in self.params:
+            els = {eid for eid, _, _ in p.targets}
+            for eid, fld, _ in p.targets:
+                if fld == "cm":
+                    els |= {h.id for h in system.hinges if eid in h.between}
+            self.affects.append(sorted(els))
+        self.evaluations = 0
+        self._last = (None, None)
+        self._els_cache = (None, None)
+
+    def elements(self, theta, only=None):
+        """The rebuilt elements with every non-linear factor applied (as :func:`apply`
+        does); ``only``: just these element ids."""
+        key = (np.asarray(theta).tobytes(), None if only is None else frozenset(only))
+        if key[1] is None and self._els_cache[0] == key[0]:
+            return self._els_cache[1]
+        ids = self.touched if only is None else [e for e in self.touched if e in only]
+        by_id = {eid: self.system.by_id[eid] for eid in ids}
+        for j, (p, t) in enumerate(zip(self.params, theta)):
+            if self.linear[j]:
+                continue
+            for eid, fld, idx in p.targets:
+                if eid in by_id:
+                    by_id[eid] = _scaled(by_id[eid], fld, idx, float(t), p.anchor)
+        if only is None:
+            self._els_cache = (key[0], by_id)
+        return by_id
+
+    def solve(self, x) -> _Solution:
+        key = np.asarray(x, dtype=float).tobytes()
+        if self._last[0] == key:
+            return self._last[1]
+        theta = np.exp(x)
+        els = self.elements(theta)
+        extra = None
+        if self._stack:
+            extra = [st.combine(theta[self._lin] - 1.0) for st in self._stack]
+        gm = self.gm0.with_elements(list(els.values()), extra=extra)
+        sol = _solution(gm, self.n_modes)
+        self.evaluations += 1
+        self._last = (key, sol)
+        return sol
+
+    def dmatrices(self, x, j, gm, kind=False):
+        """``d K_full / d x_j``, ``d M_full / d x_j`` (internal coordinates, sparse;
+        ``kind="triplets"``: unassembled, see :meth:`GlobalModel.element_combination`)."""
+        if self.linear[j]:
+            t = float(np.exp(x[j]))
+            return t * self.U[j][0], t * self.U[j][1]
+        terms = []
+        current = self.elements(np.exp(x))
+        own = {eid for eid, _, _ in self.params[j].targets}
+        for sign in (1.0, -1.0):
+            xs = np.array(x, dtype=float)
+            xs[j] += sign * self.H
+            els = dict(current)
+            els.update(self.elements(np.exp(xs), only=own))
+            bodies = {eid: e for eid, e in els.items() if not isinstance(e, Hinge)}
+            for eid in self.affects[j]:
+                terms.append((sign / (2 * self.H), els.get(eid) or self.system.by_id[eid],
+                              bodies))
+        return gm.element_combination(terms, damping=kind)
+
+    def dproducts(self, x, j, gm, phi):
+        """``(dK_j @ phi, dM_j @ phi)`` for internal-coordinate modes ``phi``."""
+        if self.linear[j]:
+            t = float(np.exp(x[j]))
+            return t * (self.U[j][0] @ phi), t * (self.U[j][1] @ phi)
+        dK, dM = self.dmatrices(x, j, gm, kind="triplets")
+        return dK.matmul(phi), dM.matmul(phi)
 
 
 @dataclass(frozen=True)
@@ -202,6 +417,9 @@ class CalibrationResult:
     nfev: int
     regularisation: float
     notes: list = field(default_factory=list)
+    evaluations: int = 0
+    jacobian_evaluations: int = 0
+    jacobian: str = "analytic"
 
     @property
     def errors_pct(self) -> np.ndarray:
@@ -231,8 +449,10 @@ class CalibrationResult:
                          f"{self.errors_pct[i]:+6.2f}  {m:6.3f}")
         lines.append(f"prior: max {np.max(np.abs(e0)):.2f} %, RMS {np.sqrt(np.mean(e0 ** 2)):.2f} %;"
                      f" fitted: max {self.max_error_pct:.2f} %, RMS {self.rms_error_pct:.2f} %")
-        lines.append(f"paired in order: {self.in_order}; evaluations {self.nfev}; "
-                     f"regularisation {self.regularisation:g}")
+        lines.append(f"paired in order: {self.in_order}; evaluations {self.nfev} "
+                     f"(eigen solves {self.evaluations}, {self.jacobian} Jacobian "
+                     f"x {self.jacobian_evaluations}); regularisation "
+                     f"{self.regularisation:g}")
         lines += [f"note: {n}" for n in self.notes]
         return "\n".join(lines)
 
@@ -241,7 +461,8 @@ class CalibrationResult:
 def calibrate(system, params, test_hz, *, weights=None, regularisation: float = 1e-3,
               beam_elements: int = 10, extra_modes: int = 8, rounds: int = 4,
               max_nfev: int = 200, clear_above_hz: Optional[float] = None,
-              clear_weight: float = 1.0, shapes=()) -> CalibrationResult:
+              clear_weight: float = 1.0, shapes=(), jacobian: str = "analytic"
+              ) -> CalibrationResult:
     """Fit parameter factors so the model's first modes match ``test_hz``.
 
     Parameters
@@ -262,7 +483,21 @@ def calibrate(system, params, test_hz, *, weights=None, regularisation: float = 
         Every model mode that is not paired must lie above this frequency (default:
         3 % above the highest measured one): a one-sided penalty keeps unmeasured modes
         out of the band, so the paired modes stay the first ``n`` in order.
+    jacobian : {"analytic", "fd"}
+        ``"analytic"``: eigenvalue sensitivities ``d lambda = phi^T (dK - lambda dM) phi``
+        (mass-normalised ``phi``) and, for the shape targets, eigenvector sensitivities
+        from the bordered system of Nelson's method; ``dK``, ``dM`` are differences of
+        the touched elements' own matrices.  ``"fd"``: forward differences of the
+        residual (one eigen solve per parameter per Jacobian; kept for comparison).
+
+    References
+    ----------
+    R. L. Fox, M. P. Kapoor, "Rates of change of eigenvalues and eigenvectors", AIAA J.
+    6 (1968) 2426-2429 (eigenvalue sensitivity).  R. B. Nelson, "Simplified calculation
+    of eigenvector derivatives", AIAA J. 14 (1976) 1201-1205.
     """
+    if jacobian not in ("analytic", "fd"):
+        raise ValueError(f"jacobian must be 'analytic' or 'fd', got {jacobian!r}")
     params = list(params)
     test = np.asarray(test_hz, dtype=float)
     n = test.size
@@ -271,8 +506,10 @@ def calibrate(system, params, test_hz, *, weights=None, regularisation: float = 
     lo = np.log([p.lower for p in params])
     hi = np.log([p.upper for p in params])
     nm = n + extra_modes
-    f0, V0, W0, M0 = _modes(system, nm, beam_elements)
-    masks = [_shape_mask(_modes.labels, t.body, t.directions) for t in shapes]
+    ev = _Evaluator(system, params, beam_elements, nm)
+    s0 = _solution(ev.gm0, nm)
+    f0, V0, W0, M0 = s0.f, s0.V, s0.W, s0.M_full
+    masks = [_shape_mask(ev.labels, t.body, t.directions) for t in shapes]
     if f0.size < n:
         raise ValueError(f"the prior model has only {f0.size} modes; {n} measured")
     ref = {"V": V0[:, :n], "W": W0[:, :n], "f": f0[:n]}
@@ -287,30 +524,28 @@ def calibrate(system, params, test_hz, *, weights=None, regularisation: float = 
         order = np.argsort(rows)
         return cols[order], M[rows, cols][order]
 
-    def residual(x):
-        # inside a round the pairing is by order (the sorted frequencies are continuous
-        # functions of the parameters, so the Jacobian is well defined even where modes
-        # are nearly degenerate); MAC tracking between rounds checks that no mode swapped
-        s = apply(system, params, np.exp(x))
-        f, V, W, _ = _modes(s, nm, beam_elements)
-        r = w * (f[:n] - test) / test
-        clear = clear_weight * np.maximum(0.0, (f_clear - f[n:]) / f_clear)
-        clear = np.concatenate([clear, np.zeros(max(0, nm - n - clear.size))])
-        sh = [t.weight * max(0.0, t.min_fraction - _fraction(V, W, t.mode - 1, mk))
-              for t, mk in zip(shapes, masks)]
-        return np.concatenate([r, clear, sh, np.sqrt(regularisation) * x])
+    fit = _Fit(ev, test, w, nm, f_clear, clear_weight, shapes, masks, regularisation)
+    residual, jac = fit.residual, fit.jac
 
-    # start strictly inside the bounds: at a bound the finite-difference step is cut to
+    if jacobian == "analytic":
+        ls_kw = dict(jac=jac)
+    else:
+        ls_kw = dict(diff_step=1e-3)           # forward differences of the residual
+    # start strictly inside the bounds: at a bound a finite-difference step is cut to
     # ~1e-10 and the Jacobian becomes round-off (seen: entries ~1e8)
     x = np.clip(np.zeros(len(params)), lo + 0.02, hi - 0.02)
-    nfev = 0
+    nfev = njev = 0
     for k in range(rounds):
-        sol = least_squares(residual, x, bounds=(lo, hi), method="trf", x_scale=1.0,
-                            diff_step=1e-3, max_nfev=max_nfev)
+        # dogbox, Jacobian-scaled: several factors end on their bounds, along which the
+        # reflective trf crawled (2000+ evaluations to converge from the same start; it
+        # used to stop early on a noisy finite-difference Jacobian, 1 % off the minimum)
+        sol = least_squares(residual, x, bounds=(lo, hi), method="dogbox", x_scale="jac",
+                            max_nfev=max_nfev, **ls_kw)
         nfev += sol.nfev
+        njev += sol.njev or 0
         moved = np.max(np.abs(sol.x - x)) if x.size else 0.0
-        s = apply(system, params, np.exp(sol.x))
-        f, V, W, Mc = _modes(s, nm, beam_elements)
+        st = ev.solve(sol.x)
+        f, V, W, Mc = st.f, st.V, st.W, st.M_full
         idx, macs = track(f, V, W, Mc)
         swaps = [(i, int(j)) for i, j in enumerate(idx) if i != j]
         # modes of a near-degenerate cluster (within 5 %) mix freely: MAC cannot order
@@ -328,8 +563,9 @@ def calibrate(system, params, test_hz, *, weights=None, regularisation: float = 
         ref = {"V": V[:, :n], "W": W[:, :n], "f": f[:n]}
         if moved < 1e-6:
             break
+    st = ev.solve(x)
     s = apply(system, params, np.exp(x))
-    f, V, W, _ = _modes(s, nm, beam_elements)
+    f, V, W = st.f, st.V, st.W
     idx = np.arange(n)
     mac0 = np.array([mac(V0[:, [i]], W0[:, [i]], V[:, [i]], M0 @ V[:, [i]])[0, 0]
                      for i in range(n)])             # in the prior's mass metric
@@ -346,7 +582,103 @@ def calibrate(system, params, test_hz, *, weights=None, regularisation: float = 
                          "its prior shape)")
     cost = float(np.sum(residual(x) ** 2))
     return CalibrationResult(s, params, np.exp(x), test, f0[:n], f[idx], idx, mac0,
-                             in_order, cost, nfev, regularisation, notes)
+                             in_order, cost, nfev, regularisation, notes,
+                             evaluations=ev.evaluations, jacobian_evaluations=njev,
+                             jacobian=jacobian)
+
+
+class _Fit:
+    """Residual and Jacobian of the least-squares problem (see :func:`calibrate`)."""
+
+    def __init__(self, ev, test, w, nm, f_clear, clear_weight, shapes, masks, reg):
+        self.ev, self.test, self.w, self.nm = ev, test, w, nm
+        self.n = test.size
+        self.f_clear, self.clear_weight = f_clear, clear_weight
+        self.shapes, self.masks, self.reg = list(shapes), masks, reg
+
+    def parts(self, sol):
+        n, nm, f = self.n, self.nm, sol.f
+        r = self.w * (f[:n] - self.test) / self.test
+        clear = self.clear_weight * np.maximum(0.0, (self.f_clear - f[n:]) / self.f_clear)
+        clear = np.concatenate([clear, np.zeros(max(0, nm - n - clear.size))])
+        fr = np.array([_fraction(sol.V, sol.W, t.mode - 1, mk)
+                       for t, mk in zip(self.shapes, self.masks)])
+        sh = np.array([t.weight * max(0.0, t.min_fraction - q)
+                       for t, q in zip(self.shapes, fr)])
+        return r, clear, fr, sh
+
+    def residual(self, x):
+        # inside a round the pairing is by order (the sorted frequencies are continuous
+        # functions of the parameters, so the Jacobian is well defined even where modes
+        # are nearly degenerate); MAC tracking between rounds checks that no mode swapped
+        r, clear, _, sh = self.parts(self.ev.solve(x))
+        return np.concatenate([r, clear, sh, np.sqrt(self.reg) * np.asarray(x)])
+
+    def jac(self, x):
+        sol = self.ev.solve(x)
+        n, nm, f = self.n, self.nm, sol.f
+        m = min(nm, f.size)
+        _, _, fr, _ = self.parts(sol)
+        npar = len(self.ev.params)
+        dlam = np.zeros((m, npar))
+        active = [i for i, t in enumerate(self.shapes) if fr[i] < t.min_fraction]
+        bord = {i: _Bordered(sol, self.shapes[i].mode - 1) for i in active}
+        dsh = np.zeros((len(self.shapes), npar))
+        phi = sol.phi_i[:, :m]
+        dKp = np.zeros((npar,) + phi.shape)
+        dMp = np.zeros_like(dKp)
+        for j in range(npar):
+            dKp[j], dMp[j] = self.ev.dproducts(x, j, sol.gm, phi)
+        dlam = (np.einsum("im,jim->mj", phi, dKp)
+                - sol.lam[:m, None] * np.einsum("im,jim->mj", phi, dMp))
+        for i in active:
+            dsh[i] = -self.shapes[i].weight * bord[i].dfraction(
+                dKp[:, :, self.shapes[i].mode - 1], dMp[:, :, self.shapes[i].mode - 1],
+                dlam[self.shapes[i].mode - 1], self.masks[i])
+        # f = sqrt(lambda) / (2 pi): df = dlambda / (8 pi^2 f)
+        df = dlam / (8.0 * np.pi ** 2 * np.maximum(f[:m], 1e-300))[:, None]
+        dclear = np.zeros((nm - n, npar))
+        on = np.flatnonzero(f[n:m] < self.f_clear)
+        dclear[on] = -self.clear_weight / self.f_clear * df[n:m][on]
+        return np.vstack([self.w[:, None] / self.test[:, None] * df[:n], dclear, dsh,
+                          np.sqrt(self.reg) * np.eye(npar)])
+
+
+class _Bordered:
+    """Derivative of mode ``i``'s kinetic-energy fraction in a body (a shape target).
+
+    Nelson's bordered system in reduced coordinates,
+    ``[[K - lam M, M phi], [phi^T M, 0]] [dphi; c] = [-(dK - lam dM - dlam M) phi;
+    -phi^T dM phi / 2]``, gives the eigenvector derivative of the mass-normalised mode.
+    """
+
+    def __init__(self, sol, i):
+        gm = sol.gm
+        self.sol, self.i = sol, i
+        K, M = gm.K, gm.M
+        phi = sol.phi_r[:, i]
+        self.Mphi = M @ phi
+        A = np.block([[K - sol.lam[i] * M, self.Mphi[:, None]],
+                      [self.Mphi[None, :], np.zeros((1, 1))]])
+        self.lu = lu_factor(A)
+        self.B = gm.basis_internal
+
+    def dfraction(self, dKp, dMp, dlam, mask):
+        """``d fraction / d x_j`` for all parameters: ``dKp[j] = dK_j phi_i`` (internal
+        full coordinates), ``dMp`` the same, ``dlam[j]`` the eigenvalue derivatives."""
+        sol, i = self.sol, self.i
+        gm = sol.gm
+        # reduced right-hand sides: -(basis^T (dK - lam dM) phi_internal - dlam M phi)
+        rhs = -(self.B.T @ (dKp - sol.lam[i] * dMp).T - self.Mphi[:, None] * dlam[None, :])
+        norm = -0.5 * (dMp @ sol.phi_i[:, i])
+        sol_b = lu_solve(self.lu, np.vstack([rhs, norm[None, :]]))
+        dphi = gm.internal_to_full(self.B @ sol_b[:-1])            # (n_full, npar)
+        v, Wv = sol.V[:, i], sol.W[:, i]
+        dW = gm.internal_to_full(dMp.T) + sol.M_full @ dphi
+        ke = v * Wv
+        dke = dphi * Wv[:, None] + v[:, None] * dW
+        a, b = ke[mask].sum(), ke.sum()
+        return (dke[mask].sum(0) * b - a * dke.sum(0)) / b ** 2
 
 
 def load_spec(path):

@@ -124,3 +124,78 @@ def test_shape_target_is_reported():
     res = calibrate(_chain(), params, truth, regularisation=1e-8, extra_modes=0,
                     shapes=[ShapeTarget(2, 2, ("z",), 0.95, weight=1e-3)])
     assert any("shape target mode 2" in n and "NOT met" in n for n in res.notes), res.notes
+
+
+# --------------------------------------------------------------- the analytic Jacobian
+def _mixed():
+    # a beam between two rigid bodies on elastic hinges, every parameter kind on it
+    from mstmm import Beam
+    beam = Beam(20, start=[0, 0, 0.4], end=[0, 0, 0.9], E=2.1e11, G=8.1e10, rho=7850,
+                A=2e-3, Iy=4e-7, Iz=3e-7, J=6e-7)
+    els = [RigidBody(1, mass=40.0, cm=[0.02, 0.01, 0.2], inertia=[2.0, 2.5, 3.0]),
+           RigidBody(2, mass=8.0, cm=[0.05, -0.02, 1.0], inertia=[0.3, 0.4, 0.5]),
+           beam,
+           Hinge(10, (1, "ground"), at=[0, 0, 0], k=[2e7, 3e7, 5e7], kr=[4e6, 5e6, 6e6]),
+           Hinge(11, (20, 1), at=[0, 0, 0.4], k=[8e8, 8e8, 9e8], kr=[1e7, 2e7, 3e7]),
+           Hinge(12, (2, 20), at=[0, 0, 0.9], k=[INF, INF, 4e8], kr=[5e6, 6e6, INF])]
+    params = [Parameter("ground k_z", ((10, "k", 2),), 0.5, 2.0),
+              Parameter("ground kr", ((10, "kr", None),), 0.5, 2.0),
+              Parameter("top mass", ((2, "mass", None),), 0.5, 2.0),
+              Parameter("base inertia", ((1, "inertia", None),), 0.5, 2.0),
+              Parameter("base arm", ((1, "arm_inertia", 0),), 0.5, 2.0),
+              Parameter("base depth", ((1, "cm", 2),), 0.5, 2.0, anchor=(0.0, 0.0, 0.4)),
+              Parameter("joint kr_x", ((11, "kr", 0),), 0.5, 2.0),
+              Parameter("beam E", ((20, "E", None),), 0.5, 2.0),
+              Parameter("top joint k_z", ((12, "k", 2),), 0.5, 2.0),
+              Parameter("damping", ((10, "c", 0),), 0.5, 2.0)]
+    return System(tuple(els), name="mixed"), params
+
+
+def test_analytic_jacobian_equals_finite_differences():
+    # the residual's derivative in ln(theta): frequencies (Hellmann-Feynman), the
+    # one-sided band penalty and a shape-target fraction (Nelson's eigenvector
+    # derivative); 1e-6: central differences of the residual at h = 1e-6 are good to
+    # ~1e-8, the element-matrix differences inside the analytic one to ~1e-9
+    from mstmm.calibrate import ShapeTarget, _Evaluator, _Fit, _shape_mask
+    system, params = _mixed()
+    ev = _Evaluator(system, params, 4, 8)
+    f0 = ev.solve(np.zeros(len(params))).f
+    shapes = [ShapeTarget(2, 1, ("rx", "ry"), 0.99), ShapeTarget(1, 2, ("x",), 0.99)]
+    masks = [_shape_mask(ev.labels, t.body, t.directions) for t in shapes]
+    fit = _Fit(ev, f0[:5] * 1.05, np.ones(5), 8, 1.2 * f0[5], 1.0, shapes, masks, 1e-3)
+    x = np.linspace(-0.2, 0.25, len(params))
+    J = fit.jac(x)
+    h = 1e-6
+    Jfd = np.column_stack([(fit.residual(x + h * e) - fit.residual(x - h * e)) / (2 * h)
+                           for e in np.eye(len(params))])
+    np.testing.assert_allclose(J, Jfd, rtol=0, atol=1e-6 * np.abs(Jfd).max())
+    assert np.all(J[:, -1][:-len(params)] == 0.0)       # damping moves no frequency
+    assert np.abs(J[5:8]).max() > 0                      # the band penalty is active
+    assert np.abs(J[8:10]).max() > 0                     # both shape targets are active
+
+
+def test_linear_parameters_are_recognised():
+    from mstmm.calibrate import _Evaluator
+    system, params = _mixed()
+    ev = _Evaluator(system, params, 4, 8)
+    lin = {p.name: ok for p, ok in zip(params, ev.linear)}
+    # on body 1: inertia and arm interact, cm moves the points of hinges 10 and 11 (so
+    # their stiffness and damping factors are rebuilt too)
+    assert not lin["base inertia"] and not lin["base arm"] and not lin["base depth"]
+    assert not lin["ground k_z"] and not lin["ground kr"] and not lin["joint kr_x"]
+    assert not lin["damping"]
+    assert lin["top mass"] and lin["beam E"] and lin["top joint k_z"]
+
+
+def test_fd_and_analytic_jacobians_reach_the_same_fit():
+    truth = _freqs(_chain(1.1e6, 3.8e5))
+    params = [Parameter("k1", ((10, "k", 2),), 0.2, 5.0),
+              Parameter("k2", ((11, "k", 2),), 0.2, 5.0)]
+    a = calibrate(_chain(), params, truth, regularisation=1e-8, extra_modes=0)
+    f = calibrate(_chain(), params, truth, regularisation=1e-8, extra_modes=0,
+                  jacobian="fd")
+    np.testing.assert_allclose(a.theta, f.theta, rtol=1e-5)
+    assert a.jacobian == "analytic" and f.jacobian == "fd"
+    assert f.evaluations > a.evaluations
+    with pytest.raises(ValueError, match="jacobian"):
+        calibrate(_chain(), params, truth, jacobian="exact")

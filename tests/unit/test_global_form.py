@@ -257,3 +257,39 @@ def test_point_map_beam_interpolation():
                                    rtol=1e-12, atol=1e-15)
     with pytest.raises(ValueError, match="not on the axis"):
         model.point_map(5, beam.start + 0.5 * (beam.end - beam.start) + beam.frame[:, 1])
+
+
+# --------------------------------------------------------------- massless directions
+def test_partially_massless_lumped_mass_in_principal_axes():
+    # a thin rod (no inertia about its axis) at the centre of a 6-DOF spring whose axes
+    # are the rod's principal axes: translations sqrt(k_i / m), the two rocking modes
+    # sqrt(kr_i / J_i); the spin about the rod axis is massless and condensed
+    R = _rot(7)
+    m, Jp = 3.0, np.array([0.0, 0.4, 0.7])
+    k, kr = np.array([1e5, 2e5, 3e5]), np.array([50.0, 400.0, 900.0])
+    sysm = System(elements=[
+        RigidBody(id=1, mass=m, cm=(0.1, 0.2, 0.3), inertia=R @ np.diag(Jp) @ R.T,
+                  kind="lumped_mass"),
+        Hinge(id=2, between=(1, "ground"), at=(0.1, 0.2, 0.3), k=k, kr=kr, frame=R)])
+    model = GlobalModel(sysm)
+    exact = np.sort(np.r_[np.sqrt(k / m), np.sqrt(kr[1:] / Jp[1:])]) / TWO_PI
+    np.testing.assert_allclose(model.eig()[0], exact, rtol=TIGHT)
+    np.testing.assert_allclose(model.frequencies_hz(exact[-1] * 1.01), exact, rtol=TIGHT)
+    assert model.n == 5 and model.n_full == 6
+
+
+def test_beam_without_torsional_inertia():
+    # Ip = 0 on an oblique beam: the torsion DOFs are massless (condensed in the beam
+    # axes); axial and bending frequencies are those of the same beam with Ip > 0
+    R = _rot(11)
+    beam = _beam(frame=R, start=(0.2, -0.4, 1.0), axis=R[:, 0])
+    no_ip = Beam(id=5, start=beam.start, end=beam.end, E=E, G=G, rho=RHO, A=A, Iy=IY,
+                 Iz=IZ, J=JT, Ip=0.0, frame=R)
+
+    def clamped(b):
+        return System(elements=[b, Hinge(id=1, between=("ground", 5), at=b.start,
+                                         k=(INF,) * 3, kr=(INF,) * 3)])
+    fam = _families(GlobalModel(clamped(beam), beam_elements=8), beam)
+    f0 = GlobalModel(clamped(no_ip), beam_elements=8).frequencies_hz(5000.0)
+    keep = np.sort(np.r_[fam["axial"], fam["xy"], fam["xz"]])
+    np.testing.assert_allclose(f0, keep[keep <= 5000.0], rtol=1e-9)
