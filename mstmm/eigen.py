@@ -52,8 +52,10 @@ from mstmm.expanded import ExpandedMatrix
 
 TWO_PI = 2.0 * np.pi
 
-#: Oracle eigenvalues closer than this (relative) form one cluster (a repeated root).
+#: Oracle eigenvalues closer than this (relative) form one cluster (a repeated root):
+#: the oracle is exact to ~1e-10 for rigid bodies and hinges, an FE estimate for beams.
 CLUSTER_RTOL = 1e-6
+CLUSTER_RTOL_RIGID = 1e-9
 #: Default relative tolerance of the refined roots (see the module docstring).
 DEFAULT_RTOL = 1e-12
 
@@ -169,19 +171,24 @@ class RootFinder:
     def sigma_min(self, w) -> float:
         return float(self._svals(w)[-1])
 
-    def multiplicity(self, w, delta: float = 1e-6) -> tuple:
+    def multiplicity(self, w, deltas=(1e-8, 1e-6)) -> tuple:
         """Number of singular values that vanish at ``w``, and the smallest (relative).
 
         A singular value *vanishes* when it is at least 100 times smaller at ``w`` than the
-        smallest singular value at ``w (1 +- delta)``: a scale-free test.
+        smallest singular value at ``w (1 +- delta)``: a scale-free test.  The smallest
+        ``delta`` that shows a null space is used (1e-8 resolves roots 1e-7 apart; 1e-6
+        where the root is less precise or the singular values grow slowly).
         """
         s0 = self._svals(w)
-        s_lo = self._svals(w * (1 - delta))
-        s_hi = self._svals(w * (1 + delta))
-        away = min(s_lo[-1], s_hi[-1])
-        if away < 100 * np.finfo(float).eps * s0[0]:      # numerically singular around
-            return 0, float(s0[-1] / s0[0])
-        return int(np.sum(s0 < 1e-2 * away)), float(s0[-1] / s0[0])
+        for delta in deltas:
+            s_lo = self._svals(w * (1 - delta))
+            s_hi = self._svals(w * (1 + delta))
+            away = min(s_lo[-1], s_hi[-1])
+            if away >= 1e4 * np.finfo(float).eps * s0[0]:
+                m = int(np.sum(s0 < 1e-2 * away))
+                if m:
+                    return m, float(s0[-1] / s0[0])
+        return 0, float(s0[-1] / s0[0])                  # no clear null space
 
     def _vfit(self, x: float) -> float:
         """Sharpen the kink of ``sigma_min`` (a V at an even root) by intersecting the
@@ -332,24 +339,35 @@ class RootFinder:
                 cache[key] = (complex(sgn), logd)
             return cache[key]
 
-        def darg(z0, z1, depth=0):
+        def step(z0, z1):
             (p0, l0), (p1, l1) = value(z0), value(z1)
             if p0 == 0 or p1 == 0:
                 raise SeedFailure(f"det A vanishes on the counting contour near "
                                   f"{abs(z0) / TWO_PI:.6g} Hz")
-            d = float(np.angle(p1 / p0))
-            # resolved: the phase moves by less than pi/4 and |det| by less than e
-            if abs(d) < np.pi / 4 and abs(l1 - l0) < 1.0:
-                return d
+            return float(np.angle(p1 / p0)), abs(l1 - l0)
+
+        def darg(z0, z1, depth=0, floor=0.0):
+            # A segment counts as resolved only when the phase moves by less than pi/4
+            # and |det| by less than e over it, it is no longer than its distance from
+            # the real axis (where the roots are), and its two halves agree with it:
+            # the end points alone cannot see a winding by 2 pi.
+            d, dl = step(z0, z1)
+            zm = 0.5 * (z0 + z1)
+            short = abs(z1 - z0) <= max(min(z0.imag, z1.imag), floor)
+            if abs(d) < np.pi / 4 and dl < 1.0 and short:
+                d1, _ = step(z0, zm)
+                d2, _ = step(zm, z1)
+                if abs(d1 + d2 - d) < 1e-3 and abs(d1) < np.pi / 4 and abs(d2) < np.pi / 4:
+                    return d1 + d2
             if depth >= max_depth:
                 raise SeedFailure("argument-principle count did not resolve the phase "
                                   f"near {abs(z0) / TWO_PI:.6g} Hz")
-            zm = 0.5 * (z0 + z1)
-            return darg(z0, zm, depth + 1) + darg(zm, z1, depth + 1)
+            return darg(z0, zm, depth + 1, floor) + darg(zm, z1, depth + 1, floor)
 
         cuts = np.asarray(cuts, float)
         heights = np.asarray(heights, float)
-        vert = [darg(complex(x, 0.0), complex(x, h)) for x, h in zip(cuts, heights)]
+        # a vertical side stands on a cut point, half a gap or more from the roots
+        vert = [darg(complex(x, 0.0), complex(x, h), floor=h) for x, h in zip(cuts, heights)]
         out = np.empty(cuts.size - 1)
         for i in range(cuts.size - 1):
             top = darg(complex(cuts[i + 1], heights[i + 1]), complex(cuts[i], heights[i]))
@@ -357,7 +375,7 @@ class RootFinder:
         return out
 
 
-def _merge(roots, rel=1e-6):
+def _merge(roots, rel=1e-9):
     """Merge roots found more than once (closer than ``rel``: below what the
     multiplicity test resolves), keeping the largest multiplicity seen."""
     roots = sorted(roots, key=lambda r: r.omega)
@@ -390,14 +408,15 @@ def clusters(omegas, rel: float = CLUSTER_RTOL):
 
 
 def seeded_search(finder: RootFinder, oracle_w, wmin: float, wmax: float, *,
-                  probe: float = 1e-6, count: bool = False) -> list:
+                  probe: float = 1e-6, count: bool = False,
+                  cluster_rtol: float = CLUSTER_RTOL) -> list:
     """All roots in ``(wmin, wmax]`` from the oracle's eigenvalues ``oracle_w`` [rad/s].
 
     Raises :class:`SeedFailure` naming the check that failed (the caller then runs the
     full search).  ``count``: also require the argument-principle count of every bracket
     to equal its cluster size.
     """
-    cl = clusters([w for w in oracle_w if wmin < w <= wmax])
+    cl = clusters([w for w in oracle_w if wmin < w <= wmax], cluster_rtol)
     for w in oracle_w:                    # a mode at an edge may lie on either side
         if min(abs(w - wmin), abs(w - wmax)) <= 10 * probe * w:
             raise SeedFailure(f"an oracle mode ({w / TWO_PI:.6g} Hz) lies on a band edge")
@@ -461,6 +480,11 @@ def seeded_search(finder: RootFinder, oracle_w, wmin: float, wmax: float, *,
         else ([],) * 6
     x = finder.refine(a, b, sa, la, sb, lb)
     for (i, m), xi in zip(odd, x):
+        if m > 1:              # a sign change says "odd", not "m": look at the null space
+            got, smin = finder.multiplicity(float(xi))
+            if got != m:
+                raise SeedFailure(f"bracket {i + 1} ({xi / TWO_PI:.6g} Hz): {got} "
+                                  f"vanishing singular values, the oracle has {m} modes")
         roots.append((i, Root(float(xi), m, np.nan, "seeded")))
     if count:
         _check_counts(finder, cl, cuts)
@@ -489,13 +513,14 @@ def _check_counts(finder, cl, cuts, only=None):
                                   f"principle counts {g:.3g} roots, the oracle {m}")
 
 
-def _cuts(oracle_w, wmin, wmax):
-    centres = np.array([c for c, _ in clusters([w for w in oracle_w if wmin < w <= wmax])])
+def _cuts(oracle_w, wmin, wmax, rel=CLUSTER_RTOL):
+    centres = np.array([c for c, _ in clusters([w for w in oracle_w if wmin < w <= wmax],
+                                               rel)])
     return np.concatenate([[wmin], np.sqrt(centres[:-1] * centres[1:]), [wmax]])
 
 
 def fe_inconsistent(oracle_w, roots, wmin, wmax, share: float = 0.1,
-                    round_off: float = 1e-6):
+                    round_off: float = 1e-6, rel: float = CLUSTER_RTOL):
     """Brackets in which a finite-element oracle cannot be trusted to count.
 
     The FE estimate (consistent mass, the same Euler-Bernoulli beams) is a Rayleigh-Ritz
@@ -506,7 +531,7 @@ def fe_inconsistent(oracle_w, roots, wmin, wmax, share: float = 0.1,
     of the brackets where this does not hold (they need the argument count), or ``None``
     when the roots do not pair with the clusters at all.
     """
-    cl = clusters([w for w in oracle_w if wmin < w <= wmax])
+    cl = clusters([w for w in oracle_w if wmin < w <= wmax], rel)
     if len(roots) != len(cl) or any(r.multiplicity != m for r, (_, m) in zip(roots, cl)):
         return None
     if not cl:
@@ -590,8 +615,6 @@ def natural_frequencies(system, fmax_hz: float, fmin_hz: float = 0.0, *,
     if count not in ("auto", "argument", "oracle"):
         raise ValueError(f"count must be 'auto', 'argument' or 'oracle', got {count!r}")
     wmax = TWO_PI * fmax_hz
-    wmin = max(TWO_PI * fmin_hz, 1e-5 * wmax)
-    finder = RootFinder(system, wmax, rtol=rtol, wmin=wmin)
     has_beams = any(getattr(b, "is_beam", False) for b in system.bodies)
     use_count = count == "argument" or (count == "auto" and (has_beams or not verify))
     n_free = sum(1 for b in system.topology.boundaries if b.kind == "root_free")
@@ -602,11 +625,26 @@ def natural_frequencies(system, fmax_hz: float, fmin_hz: float = 0.0, *,
                      "part(s)) are not listed")
     oracle = None
     expected = None
+    # omega = 0 itself is never searched (a free part's rigid-body roots sit there): the
+    # band starts at fmin, or below the oracle's lowest elastic mode, or at 1e-5 fmax
+    wmin = TWO_PI * fmin_hz
     if verify:
         from mstmm.global_form import GlobalModel
         gm = GlobalModel(system, beam_elements=beam_elements)
-        oracle = gm.frequencies_hz(fmax_hz=fmax_hz * 1.05, fmin_hz=wmin / TWO_PI)
+        oracle = gm.frequencies_hz(fmax_hz=fmax_hz * 1.05, fmin_hz=fmin_hz)
+        if wmin == 0.0:
+            # the 6 per free part lowest are its rigid-body modes (~0 up to round-off)
+            elastic = np.sort(oracle)[rigid_modes:]
+            elastic = elastic[elastic > 0]
+            low = TWO_PI * float(elastic.min()) if elastic.size else wmax
+            wmin = min(1e-5 * wmax, 0.5 * low)
+            oracle = np.sort(oracle)[rigid_modes:]
         expected = int(np.count_nonzero((oracle > wmin / TWO_PI) & (oracle <= fmax_hz)))
+    elif wmin == 0.0:
+        wmin = 1e-5 * wmax
+        notes.append(f"without the oracle the search starts at {wmin / TWO_PI:.4g} Hz "
+                     "(1e-5 fmax)")
+    finder = RootFinder(system, wmax, rtol=rtol, wmin=wmin)
     roots = None
     path = "seeded"
     arg_count = None
@@ -614,15 +652,16 @@ def natural_frequencies(system, fmax_hz: float, fmin_hz: float = 0.0, *,
         try:
             # the oracle is exact up to round-off for rigid bodies and hinges (probes
             # 1e-9 off the seeds bracket the root), a converged FE estimate for beams
+            crt = CLUSTER_RTOL if has_beams else CLUSTER_RTOL_RIGID
             roots = seeded_search(finder, TWO_PI * oracle, wmin, wmax,
                                   count=count == "argument",
-                                  probe=1e-6 if has_beams else 1e-9)
+                                  probe=1e-6 if has_beams else 1e-9, cluster_rtol=crt)
             if use_count and count == "auto":
-                bad = fe_inconsistent(TWO_PI * oracle, roots, wmin, wmax)
-                cl = clusters([w for w in TWO_PI * oracle if wmin < w <= wmax])
+                bad = fe_inconsistent(TWO_PI * oracle, roots, wmin, wmax, rel=crt)
+                cl = clusters([w for w in TWO_PI * oracle if wmin < w <= wmax], crt)
                 if bad is None:
                     bad = list(range(len(cl)))
-                _check_counts(finder, cl, _cuts(TWO_PI * oracle, wmin, wmax), only=bad)
+                _check_counts(finder, cl, _cuts(TWO_PI * oracle, wmin, wmax, crt), only=bad)
                 notes.append(f"FE estimate a tight upper bound in {len(cl) - len(bad)} of "
                              f"{len(cl)} brackets; the argument principle counted the "
                              f"other {len(bad)}")

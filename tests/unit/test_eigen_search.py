@@ -279,3 +279,63 @@ def test_auto_count_runs_where_the_fe_oracle_is_not_a_tight_upper_bound(monkeypa
     assert res2.count_evaluations > 0
     assert any("the argument principle counted the other" in n for n in res2.notes)
     np.testing.assert_allclose(res2.frequencies_hz, res.frequencies_hz, rtol=1e-11)
+
+
+# ------------------------------------------------ cases found by the review (issue 8)
+def _two_machines(rel):
+    """A double root and a simple root ``rel`` apart (two bodies on springs)."""
+    from mstmm.elements import Hinge, RigidBody
+    f_d, f_s = 41.0936296041, 42.996696526353
+    sc = (f_d * (1 + rel) / f_s) ** 2
+    J = np.diag([1, 1.2, 1.5])
+    return System(elements=(
+        RigidBody(1, mass=10.0, cm=(0, 0, 0), inertia=J),
+        Hinge(101, between=(1, "ground"), at=(0, 0, 0.1), k=[1e6] * 3, kr=[1e5] * 3),
+        RigidBody(2, mass=10.0, cm=(5, 0, 0), inertia=J),
+        Hinge(102, between=(2, "ground"), at=(5, 0, 0.1), k=[1e6 * sc] * 3,
+              kr=[1e5 * sc] * 3)))
+
+
+@pytest.mark.parametrize("rel", [1e-8, 1e-7, 3e-7])
+def test_a_double_root_beside_a_simple_one(rel):
+    # The oracle is exact for rigid models: its clusters are 1e-9 wide, and a sign change
+    # in a bracket of several oracle modes must also show that many null vectors.
+    s = _two_machines(rel)
+    o = GlobalModel(s).frequencies_hz()
+    res = natural_frequencies(s, 100.0)
+    assert res.verified and len(res) == o.size
+    # 1e-8: the issue's target; a double root is located by the V-fit of the smallest
+    # singular value, not by a sign change, and is less precise than simple roots
+    np.testing.assert_allclose(res.frequencies_hz, o, rtol=1e-8)
+
+
+def test_the_argument_count_on_a_larger_system():
+    # 90 modes: a pair left out of the oracle is seen by the count (the end-point test of
+    # the contour segments alone missed a 2 pi winding here)
+    s = random_system(3, 15, n_loops=1)
+    o = GlobalModel(s).frequencies_hz()
+    o = o[o > 0]
+    wmax = TWO_PI * 50.0
+    bad = np.delete(TWO_PI * o, [43, 44])
+    with pytest.raises(SeedFailure, match="argument principle counts 3 roots"):
+        seeded_search(_finder(s, 50.0), bad, 1e-5 * wmax, wmax, probe=1e-9, count=True)
+
+
+def test_modes_far_below_the_band_top_are_kept():
+    # A chain with a soft ground hinge (1e2) and a very stiff inner one (1e12): modes
+    # from 0.37 Hz to 1.2e5 Hz.  The search starts below the lowest oracle mode; it used
+    # to start at 1e-5 fmax and dropped the lowest modes without a word.
+    from mstmm.elements import Hinge, RigidBody
+    els = [RigidBody(1, mass=10.0, cm=(0, 0, 0), inertia=(1, 1.2, 1.5)),
+           Hinge(101, between=(1, "ground"), at=(0, 0, 0.1), k=[1e2] * 3, kr=[1e2] * 3),
+           RigidBody(2, mass=5.0, cm=(0.5, 0.2, 0), inertia=(0.3, 0.5, 0.7)),
+           Hinge(102, between=(1, 2), at=(0.3, 0.1, 0.05), k=[1e12] * 3, kr=[1e11] * 3),
+           RigidBody(3, mass=2.0, cm=(0.9, 0.4, 0.1), inertia=(0.1, 0.2, 0.25)),
+           Hinge(103, between=(2, 3), at=(0.7, 0.3, 0.05), k=(1e6, 2e6, 3e6),
+                 kr=(1e4, 2e4, 3e4))]
+    s = System(elements=els)
+    o = GlobalModel(s).frequencies_hz()
+    res = natural_frequencies(s, 1.1 * o.max())
+    assert o.min() < 1e-5 * 1.1 * o.max()
+    assert res.verified and len(res) == o.size
+    np.testing.assert_allclose(res.frequencies_hz, o, rtol=1e-8)
