@@ -51,6 +51,7 @@ from scipy.optimize import least_squares, linear_sum_assignment
 
 from mstmm.elements import Beam, Hinge, ModelError, RigidBody
 from mstmm.global_form import GlobalModel
+from mstmm.reduction import Triplets
 
 VECTOR_FIELDS = ("k", "kr", "c", "cr")
 
@@ -241,6 +242,13 @@ class _Evaluator:
                 for c2 in range(3):
                     uses.setdefault((eid, fld, c2), set()).update(js)
         self.linear = []
+        # homogeneous: not linear, but the matrices are homogeneous of degree 1 in the
+        # factor (hinge stiffnesses on a moving body, a body's mass or inertia that other
+        # parameters also change): exact derivatives without differences
+        self.homogeneous = [all(
+            (isinstance(by_id[eid], Hinge) and fld in ("k", "kr", "c", "cr"))
+            or (isinstance(by_id[eid], RigidBody) and fld in ("mass", "inertia"))
+            for eid, fld, _ in p.targets) for p in self.params]
         for j, p in enumerate(self.params):
             ok = True
             for eid, fld, idx in p.targets:
@@ -350,8 +358,43 @@ class _Evaluator:
         if self.linear[j]:
             t = float(np.exp(x[j]))
             return t * (self.U[j][0] @ phi), t * (self.U[j][1] @ phi)
-        dK, dM = self.dmatrices(x, j, gm, kind="triplets")
+        if self.homogeneous[j]:
+            dK, dM = self._homogeneous(x, j, gm)
+        else:
+            dK, dM = self.dmatrices(x, j, gm, kind="triplets")
         return dK.matmul(phi), dM.matmul(phi)
+
+    def _homogeneous(self, x, j, gm):
+        """Exact ``d / d ln theta_j`` of a factor the element matrices are homogeneous of
+        degree 1 in (given the other factors): the current contribution of what it
+        scales.  Hinge ``k kr``: those springs at the current geometry; body ``mass``:
+        the body's mass block; body ``inertia``: its rotational part (the arm increments
+        and the other scalings of the tensor are linear in it; ``cm`` leaves the block
+        at the centre of mass unchanged)."""
+        cur = self.elements(np.exp(x))
+        bodies = {eid: e for eid, e in cur.items() if not isinstance(e, Hinge)}
+        dK, dM = Triplets(), Triplets()
+        for eid, fld, idx in self.params[j].targets:
+            el = cur.get(eid) or self.system.by_id[eid]
+            if isinstance(el, Hinge):
+                if fld in ("c", "cr"):
+                    continue
+                v = np.array(getattr(el, fld), dtype=float)
+                if idx is not None:
+                    keep = np.zeros(3)
+                    keep[idx] = 1.0
+                    v = v * keep
+                dK.extend(gm.spring_matrices(el, **{fld: v}, bodies=bodies))
+            else:
+                _, M = gm.element_combination([(1.0, el, bodies)], damping="triplets")
+                if fld == "inertia":
+                    o = gm._offset[eid]
+                    r, c, val = M.coo()
+                    rot = (r >= o + 3) & (c >= o + 3)
+                    M = Triplets()
+                    M.add_coo((r[rot], c[rot], val[rot]))
+                dM.extend(M)
+        return dK, dM
 
 
 @dataclass(frozen=True)

@@ -54,7 +54,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mstmm import pencil, reduction
-from mstmm.elements import GROUND, Beam, Hinge, RigidBody, skew
+from mstmm.elements import GROUND, Beam, Hinge, RigidBody
 from mstmm.pencil import _peak_rss_mb
 from mstmm.reduction import Triplets, csr
 
@@ -364,7 +364,10 @@ class GlobalModel:
         """``(cols, P)``: the global motion of point ``at`` of body ``b`` from its DOFs."""
         o = self._offset[b.id]
         if isinstance(b, RigidBody):
-            P = np.block([[np.eye(3), -skew(at - b.cm)], [np.zeros((3, 3)), np.eye(3)]])
+            lx, ly, lz = at - b.cm            # P = [[I, -skew(at - cm)], [0, I]]
+            P = np.eye(6)
+            P[0, 4], P[0, 5], P[1, 3] = lz, -ly, -lz
+            P[1, 5], P[2, 3], P[2, 4] = lx, ly, -lx
             return np.arange(o, o + 6), P
         L, x = b.length, b.frame[:, 0]
         tol = 1e-9 * max(1.0, L)
@@ -468,8 +471,8 @@ class GlobalModel:
                 self._parts_rows[el.id] = p.rows
             rows += p.rows
         n = self.n_full
-        self._Kp, self._Mp, self._Ch = K.csr(n), M.csr(n), C.csr(n)
-        self._Cp = (self._Ch + self._beta * self._Kp).tocsr()
+        self._Kp, self._Mp = K.csr(n), M.csr(n)
+        self._C_store = C.csr(n)
         r = [np.full(len(c), i) for i, (c, _) in enumerate(rows)]
         self._A = csr(r, [c for c, _ in rows], [v for _, v in rows], (len(rows), n))
 
@@ -487,6 +490,22 @@ class GlobalModel:
             :meth:`with_elements` and :attr:`basis_internal`.
         """
         return self.element_combination([(1.0, el, bodies)])
+
+    def spring_matrices(self, h: Hinge, k=None, kr=None, bodies=None) -> Triplets:
+        """Stiffness of hinge ``h``'s springs with the stiffness vectors ``k``, ``kr``
+        (local axes; 0 or None: no spring; rigid directions excluded) on the full
+        internal coordinates, unassembled (see :meth:`element_combination`).  E.g. the
+        exact derivative of ``K`` with respect to the logarithm of a factor on some of
+        the hinge's stiffnesses: those stiffnesses' own springs."""
+        cols, D = self._hinge_map(h, bodies)
+        K = Triplets()
+        for blk, (kv, k0) in enumerate(((k, h.k), (kr, h.kr))):
+            if kv is None:
+                continue
+            kv = np.where(np.isinf(k0), 0.0, np.asarray(kv, dtype=float))
+            Dk = h.frame.T @ D[3 * blk:3 * blk + 3]
+            K.block(cols, Dk.T @ (kv[:, None] * Dk))
+        return K
 
     def element_combination(self, terms, damping=False):
         """``sum_k w_k (K_e, M_e)`` over ``terms = [(w_k, element_k, bodies_k), ...]``
@@ -513,12 +532,29 @@ class GlobalModel:
 
     def _condense(self):
         """Static condensation of the massless coordinates; the reduced matrices."""
-        red = reduction.condense(self._Kp, self._Mp, self._Cp, self._elim,
-                                 self._mechanism)
-        self._K_r, self._M_r, self._C_r = red.K, red.M, red.C
+        red = reduction.condense(self._Kp, self._Mp, None, self._elim, self._mechanism)
+        self._red = red                                          # C on demand
+        self._K_r, self._M_r = red.K, red.M
         self._basis_p, self._left_p = red.basis, red.left       # x' = basis_p @ q
         self._pencil = pencil.Pencil(self._K_r, self._M_r, grounded=self._grounded,
-                                     name=self._name, say=self._say)
+                                     name=self._name, say=self._say,
+                                     like=self.__dict__.get("_pencil"))
+
+    @property
+    def _Cp(self):
+        """Full damping, internal coordinates: hinge dampings + beta K."""
+        if isinstance(self._C_store, Triplets):
+            self._C_store = self._C_store.csr(self.n_full)
+        if "_Cp_val" not in self.__dict__:
+            self._Cp_val = (self._C_store + self._beta * self._Kp).tocsr() if self._beta \
+                else self._C_store
+        return self._Cp_val
+
+    @property
+    def _C_r(self):
+        if self._red.C is None:
+            self._red.C = self._red.damping(self._Cp, self._elim)
+        return self._red.C
 
     def _mechanism(self, w):
         """Raise ValueError naming the element of a massless mechanism ``w``."""
@@ -580,6 +616,7 @@ class GlobalModel:
         new._bodies.update({i: e for i, e in repl.items() if i in self._bodies})
         new._cache = {}
         new._dense = {}
+        new.__dict__.pop("_Cp_val", None)
         same = True
         for i, el in repl.items():
             if isinstance(el, RigidBody):
@@ -615,15 +652,13 @@ class GlobalModel:
             return GlobalModel(new.system, self.beam_elements, verbose=self.verbose)
         new._parts_rows = parts_rows
         n = self.n_full
-        mats = []
         for k, T in enumerate((K, M, C)):
             T.add_coo(fixed[k])
             if extra is not None:
                 T.add_coo(extra[k])
-            mats.append(T.csr(n))
-        new._Kp, new._Mp, new._Ch = mats
+        new._Kp, new._Mp = K.csr(n), M.csr(n)
+        new._C_store = C                          # damping assembled on demand
         new._extra = extra is not None
-        new._Cp = (new._Ch + self._beta * new._Kp).tocsr() if self._beta else new._Ch
         new._condense()
         return new
 

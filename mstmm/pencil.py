@@ -80,6 +80,7 @@ class _RowPlan:
     def __init__(self, A):
         A = sp.csr_array(A)
         A.sum_duplicates()
+        A.sort_indices()
         self.A = A
         counts = np.diff(A.indptr)
         rows = np.repeat(np.arange(A.shape[0]), counts)
@@ -87,6 +88,17 @@ class _RowPlan:
         order = np.argsort(rank, kind="stable")
         bounds = np.searchsorted(rank[order], np.arange(counts.max(initial=0) + 1))
         self.groups = [(rows[order[a:b]], order[a:b]) for a, b in zip(bounds[:-1], bounds[1:])]
+
+    def reuse(self, A):
+        """This plan for another matrix of the same sparsity pattern, else None."""
+        A = sp.csr_array(A)
+        A.sort_indices()
+        if (A.shape == self.A.shape and np.array_equal(A.indptr, self.A.indptr)
+                and np.array_equal(A.indices, self.A.indices)):
+            new = object.__new__(_RowPlan)
+            new.A, new.groups = A, self.groups
+            return new
+        return None
 
 
 def dd_matmul(A, V, plan=None):
@@ -221,10 +233,13 @@ class Pencil:
     say : callable, optional
         Progress messages (large models).
 
+    like : Pencil, optional
+        A pencil of the same sparsity pattern whose row plans can be reused.
+
     Results are cached; ``lam`` arrays are ascending, ``X`` are ``M``-orthonormal.
     """
 
-    def __init__(self, K, M, *, grounded=True, name="model", say=None):
+    def __init__(self, K, M, *, grounded=True, name="model", say=None, like=None):
         self.K, self.M = sp.csr_array(K), sp.csr_array(M)
         self.grounded = bool(grounded)
         self.name = name
@@ -232,6 +247,10 @@ class Pencil:
         self._cache = {}
         self._plans = None
         self._dense = {}
+        if like is not None and like._plans is not None:     # same pattern: reuse
+            plans = (like._plans[0].reuse(self.K), like._plans[1].reuse(self.M))
+            if all(p is not None for p in plans):
+                self._plans = plans
 
     @property
     def n(self) -> int:

@@ -200,9 +200,14 @@ class Condensed:
 
     K: sp.csr_array
     M: sp.csr_array
-    C: sp.csr_array
+    C: Optional[sp.csr_array]
     basis: sp.csr_array
     left: sp.csr_array
+    Sw: sp.csr_array          # w = Sw @ q
+
+    def damping(self, Cp, el: "Elimination"):
+        """The reduced damping (quasi-static condensation), ``Sw^T C_w Sw``."""
+        return sym(self.Sw.T @ el.to_w(Cp) @ self.Sw)
 
 
 def singular_direction(Kzz: np.ndarray):
@@ -218,17 +223,18 @@ def singular_direction(Kzz: np.ndarray):
 
 
 def condense(Kp, Mp, Cp, el: Elimination, mechanism: Callable) -> Condensed:
-    """Static condensation of the massless ``w`` coordinates.
+    """Static condensation of the massless ``w`` coordinates (``Cp`` None: the damping
+    later, :meth:`Condensed.damping`).
 
     ``mechanism(w)`` is called with a null direction (in ``w`` coordinates) of a
     singular massless cluster; it is expected to raise.
     """
-    Kw, Mw, Cw = el.to_w(Kp), el.to_w(Mp), el.to_w(Cp)
+    Kw, Mw = el.to_w(Kp), el.to_w(Mp)
     z = np.flatnonzero(el.massless_w)
     q = np.flatnonzero(~el.massless_w)
     nw = Kw.shape[0]
     if z.size == 0:
-        K, M, C = sym(Kw), sym(Mw), sym(Cw)
+        K, M = sym(Kw), sym(Mw)
         Sw = sp.identity(nw, format="csr")
     else:
         Kzz = Kw[z][:, z].tocsr()
@@ -257,7 +263,6 @@ def condense(Kp, Mp, Cp, el: Elimination, mechanism: Callable) -> Condensed:
         M = sym(Mw[q][:, q])                        # the massless part carries no mass
         Sw = sp.vstack([sp.identity(q.size, format="csr"), G]).tocsr()
         Sw = Sw[np.argsort(np.concatenate([q, z]))]  # rows back in w order
-        C = sym(Sw.T @ Cw @ Sw)
     basis = Sw if el.U is None else el.U @ Sw
     if not el.identity:
         basis = el.T @ basis
@@ -265,4 +270,7 @@ def condense(Kp, Mp, Cp, el: Elimination, mechanism: Callable) -> Condensed:
     nf = el.free.size
     sel = csr([np.arange(nf)], [el.free], [np.ones(nf)], (nf, n))
     left = sel if el.U is None else el.U.T @ sel
-    return Condensed(K, M, C, sp.csr_array(basis), sp.csr_array(left)[q])
+    out = Condensed(K, M, None, sp.csr_array(basis), sp.csr_array(left)[q], Sw)
+    if Cp is not None:
+        out.C = out.damping(Cp, el)
+    return out
