@@ -430,7 +430,6 @@ def seeded_search(finder: RootFinder, oracle_w, wmin: float, wmax: float, *,
                 raise SeedFailure(f"no oracle mode, argument count {c[0]:.3g}")
         return []
     centres = np.array([c for c, _ in cl])
-    sizes = np.array([m for _, m in cl])
     cuts = np.concatenate([[wmin], np.sqrt(centres[:-1] * centres[1:]), [wmax]])
     # probes just below and above every seed (inside its bracket)
     room = np.minimum(centres - cuts[:-1], cuts[1:] - centres) / centres

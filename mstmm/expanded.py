@@ -200,7 +200,7 @@ class ExpandedMatrix:
         self.row_scale = rs
 
         # beam blocks: their entries are appended after the constant ones
-        b_rows, b_cols, b_src = [], [], []
+        b_rows, b_cols = [], []
         for el, rev, s_len, r0, sc, SP in beam_terms:
             m = SP.shape[1]
             ii, jj = np.meshgrid(np.arange(12), np.arange(m), indexing="ij")

@@ -27,7 +27,7 @@ import numpy as np
 from mstmm._blas import single_threaded
 import scipy.linalg
 
-from mstmm.assembly import Assembler, beam_segments_for
+from mstmm.assembly import beam_segments_for
 from mstmm.elements import Beam, Hinge, RigidBody, skew
 from mstmm.transfer import beam_frame, beam_states_along
 
