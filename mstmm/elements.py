@@ -151,6 +151,98 @@ def _inertia(value, eid, name) -> np.ndarray:
     return J
 
 
+#: relative slack of the realizability checks (round-off of written files)
+REALIZABLE_RTOL = 1e-9
+
+
+def _box(value, eid) -> np.ndarray:
+    try:
+        b = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ModelError(f"must be [[xmin, ymin, zmin], [xmax, ymax, zmax]], got "
+                         f"{plain(value)!r}", element=eid, field="bounds") from None
+    if b.shape != (2, 3):
+        raise ModelError(f"must be [[xmin, ymin, zmin], [xmax, ymax, zmax]] (shape 2 x 3), "
+                         f"got shape {b.shape}", element=eid, field="bounds")
+    if not np.all(np.isfinite(b)):
+        raise ModelError(f"must be finite numbers, got {b.tolist()}", element=eid,
+                         field="bounds")
+    if np.any(b[1] <= b[0]):
+        axes = [a for a, lo, hi in zip("xyz", b[0], b[1]) if hi <= lo]
+        raise ModelError(f"max must exceed min along {', '.join(axes)} (got "
+                         f"{b.tolist()})", element=eid, field="bounds")
+    b.setflags(write=False)
+    return b
+
+
+def realizability_margins(mass, cm, inertia, bounds) -> np.ndarray:
+    """How far a rigid body is inside the set of bodies that fit in a box.
+
+    Parameters
+    ----------
+    mass : float  [kg]
+    cm : array_like, shape (3,)  [m]
+    inertia : array_like, shape (3, 3)  [kg m^2]
+        About the centre of mass, global axes.
+    bounds : array_like, shape (2, 3)  [m]
+        Axis-aligned box ``[[xmin, ymin, zmin], [xmax, ymax, zmax]]``.
+
+    Returns
+    -------
+    margins : ndarray, shape (6,)
+        ``[p_x, p_y, p_z, v_x, v_y, v_z]``: ``p_i = min(c_i - min_i, max_i - c_i) /
+        (max_i - min_i)`` (the centre of mass inside the box: ``p_i >= 0``) and
+        ``v_i = 1 - S_ii / (m (max_i - c_i)(c_i - min_i))`` with the second moment about
+        the centre of mass ``S_ii = tr(I)/2 - I_ii = int (x_i - c_i)^2 dm``; ``v_i >= 0``
+        is necessary for a mass distribution inside the box (its variance along ``i`` is
+        at most ``(max_i - c_i)(c_i - min_i)``, the Bhatia-Davis bound).  A massless body
+        has ``v = 1``.  The body is realizable (in this test) when every margin is >= 0.
+
+    References
+    ----------
+    R. Bhatia, C. Davis, "A better bound on the variance", Amer. Math. Monthly 107 (2000)
+    353-357.
+    """
+    b = np.asarray(bounds, dtype=float)
+    c = np.asarray(cm, dtype=float)
+    J = np.asarray(inertia, dtype=float)
+    span = b[1] - b[0]
+    p = np.minimum(c - b[0], b[1] - c) / span
+    S = 0.5 * np.trace(J) - np.diag(J)
+    cap = float(mass) * np.maximum(b[1] - c, 0.0) * np.maximum(c - b[0], 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = np.where(cap > 0, 1.0 - S / np.where(cap > 0, cap, 1.0),
+                     np.where(S <= 0, 1.0, -np.inf))
+    if float(mass) == 0.0:
+        v = np.ones(3)
+    return np.concatenate([p, v])
+
+
+def _check_realizable(body, eid):
+    b, c = body.bounds, body.cm
+    for i, a in enumerate("xyz"):
+        tol = REALIZABLE_RTOL * (b[1, i] - b[0, i])
+        if not (b[0, i] - tol <= c[i] <= b[1, i] + tol):
+            raise ModelError(
+                f"centre of mass {a} = {c[i]:.6g} m lies outside the body's bounds "
+                f"{a} {b[0, i]:.6g}..{b[1, i]:.6g} m", element=eid, field="cm")
+    if body.mass == 0.0:
+        return
+    J = body.inertia
+    S = 0.5 * np.trace(J) - np.diag(J)
+    for i, a in enumerate("xyz"):
+        cap = body.mass * (b[1, i] - c[i]) * (c[i] - b[0, i])
+        if S[i] > cap * (1 + REALIZABLE_RTOL) + 1e-15:
+            rms, rmax = np.sqrt(max(S[i], 0) / body.mass), np.sqrt(max(cap, 0) / body.mass)
+            raise ModelError(
+                f"no mass distribution inside the bounds has this inertia: along {a} the "
+                f"second moment about the centre of mass S_{a}{a} = tr(I)/2 - I_{a}{a} = "
+                f"{S[i]:.6g} kg m^2 (rms spread {1e3 * rms:.4g} mm) exceeds "
+                f"m (max - c)(c - min) = {cap:.6g} kg m^2 (at most {1e3 * rmax:.4g} mm "
+                f"for the centre at {c[i]:.6g} m in {b[0, i]:.6g}..{b[1, i]:.6g} m)",
+                element=eid, field="inertia")
+
+
 @dataclass(frozen=True)
 class RigidBody:
     """Spatial rigid body (also a lumped mass or a massless rigid flake).
@@ -172,6 +264,14 @@ class RigidBody:
     kind : {"rigid", "lumped_mass", "flake"}
     note : str
         Where the numbers come from.
+    bounds : array_like, shape (2, 3), optional  [m]
+        Bounding geometry, an axis-aligned box in global coordinates
+        ``[[xmin, ymin, zmin], [xmax, ymax, zmax]]`` that contains all of the body's
+        material.  When given, the body must be *realizable* in it (see
+        :func:`realizability_margins`): the centre of mass lies inside the box and, in
+        every global direction ``i``, the second moment about the centre of mass
+        ``S_ii = tr(I)/2 - I_ii`` does not exceed ``m (max_i - c_i)(c_i - min_i)``, the
+        largest variance any mass distribution inside the box can have.
     """
 
     id: int
@@ -181,6 +281,7 @@ class RigidBody:
     inertia: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))
     kind: str = "rigid"
     note: str = ""
+    bounds: Optional[np.ndarray] = None
 
     def __post_init__(self):
         eid = self.id
@@ -214,6 +315,15 @@ class RigidBody:
                         f"principal moments {e.tolist()} violate the triangle inequality "
                         "I1 + I2 >= I3 of a real body", element=eid, field="inertia")
         object.__setattr__(self, "mass", m)
+        if self.bounds is not None:
+            object.__setattr__(self, "bounds", _box(self.bounds, eid))
+            _check_realizable(self, eid)
+
+    def realizability_margins(self) -> Optional[np.ndarray]:
+        """Margins of :func:`realizability_margins`, or None without ``bounds``."""
+        if self.bounds is None:
+            return None
+        return realizability_margins(self.mass, self.cm, self.inertia, self.bounds)
 
     @property
     def is_beam(self) -> bool:

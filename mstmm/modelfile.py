@@ -38,7 +38,7 @@ _MODEL_KEYS = {
 _RIGID_KEYS = {
     "id": ("int", True), "name": ("str", False), "kind": ("str", False),
     "mass": ("number", False), "cm": ("vec3", True), "inertia": ("inertia", False),
-    "note": ("str", False),
+    "bounds": ("box", False), "note": ("str", False),
 }
 _BEAM_KEYS = {
     "id": ("int", True), "name": ("str", False), "start": ("vec3", True),
@@ -85,6 +85,7 @@ _TYPE_TEXT = {
     "inertia": ("3 principal values, 6 values [Ixx, Iyy, Izz, Ixy, Ixz, Iyz] "
                 "or 3 rows of 3 numbers"),
     "matrix3": "3 rows of 3 numbers, e.g. [[1,0,0],[0,1,0],[0,0,1]]",
+    "box": "[[xmin, ymin, zmin], [xmax, ymax, zmax]] (two rows of 3 numbers)",
     "between": "a list of two element ids (or \"ground\"), e.g. [43, \"ground\"]",
     "str_list": "a list of strings",
     "str_table": "a table of strings",
@@ -126,6 +127,8 @@ def _convert(kind: str, value, where, fld):
             isinstance(value, list) and len(value) == 3
             and all(_is_nums(row, 3) for row in value)),
         "matrix3": isinstance(value, list) and len(value) == 3
+        and all(_is_nums(row, 3) for row in value),
+        "box": isinstance(value, list) and len(value) == 2
         and all(_is_nums(row, 3) for row in value),
         "between": isinstance(value, list) and len(value) == 2
         and all(_is_int(v) or isinstance(v, str) for v in value),
@@ -215,7 +218,7 @@ def _rigid_body(table, index):
         raise ModelError("required key missing in [[rigid_body]] of kind 'rigid' "
                          "(use kind = \"lumped_mass\" for a point mass)",
                          element=eid, field="inertia")
-    kw = {k: v[k] for k in ("name", "mass", "cm", "inertia", "note") if k in v}
+    kw = {k: v[k] for k in ("name", "mass", "cm", "inertia", "note", "bounds") if k in v}
     return _make(RigidBody, eid, id=v["id"], kind=kind, **kw)
 
 
@@ -466,6 +469,8 @@ def _lines_rigid(el: RigidBody) -> list:
             lines.append(f"inertia = {_toml_matrix(J)}")
         else:
             lines.append(f"inertia = {_toml_vec(np.diag(J))}")
+    if el.bounds is not None:
+        lines.append(f"bounds = {_toml_matrix(np.asarray(el.bounds))}")
     if el.note:
         lines.append(f"note = {_toml_str(el.note)}")
     return lines
