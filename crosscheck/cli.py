@@ -1,0 +1,89 @@
+"""``ufcmt crosscheck``: registered into the ``ufcmt`` command through the entry point
+group ``ufcmt.commands`` (``crosscheck = "crosscheck.cli:register"``)."""
+
+from __future__ import annotations
+
+import logging
+import sys
+
+log = logging.getLogger("ufcmt.crosscheck")
+
+
+def _paths(args):
+    from mstmm.modelfile import default_model_path, list_examples
+    paths = list(args.model or [default_model_path()])
+    if args.examples:
+        paths += list(list_examples())
+    return paths
+
+
+def json_cases(checks) -> dict:
+    """The DESIGN.md document: ``{"cases": [{"name", "passed", "metric", "value",
+    "tolerance", ...}]}`` plus the models, timings and units."""
+    cases = [v.as_json() for c in checks for v in c.verdicts]
+    return {"cases": cases,
+            "passed": all(c["passed"] for c in cases),
+            "models": [{"model": c.model, "path": c.path, "passed": c.passed,
+                        "timings_s": c.timings, "notes": c.notes} for c in checks],
+            "units": {"timings_s": "s", "frequency": "Hz", "value": "see metric"}}
+
+
+def _cmd(args):
+    from tqdm import tqdm
+
+    from mstmm.cli import json_document
+
+    from crosscheck.run import Options, check_model, steps_for
+
+    opts = Options(fmax_hz=args.fmax, meshes=tuple(args.meshes),
+                   time_responses=False, reductions=False)
+    paths = _paths(args)
+    checks = []
+    with tqdm(total=len(paths) * steps_for(opts), desc="crosscheck", file=sys.stderr,
+              unit="step", disable=args.quiet) as bar:
+        def progress(label):
+            bar.set_postfix_str(label)
+            bar.update(1)
+        for p in paths:
+            checks.append(check_model(p, opts, progress))
+    if args.report:
+        from crosscheck.html import write_report
+        out = write_report(checks, args.report, opts)
+        log.warning("report: %s", out)
+        print(f"report: {out}", file=sys.stderr)
+    doc = json_cases(checks)
+    if args.json:
+        print(json_document(doc))
+    else:
+        for c in checks:
+            for v in c.verdicts:
+                mark = "PASS" if v.passed else "FAIL"
+                print(f"{mark}  {v.name:58s} {v.value:.4g} "
+                      f"({'<=' if v.case != 'mac' else '>='} {v.tolerance:g})")
+            for n in c.notes:
+                print(f"      note: {n}")
+        print(f"{sum(v.passed for c in checks for v in c.verdicts)} of "
+              f"{sum(len(c.verdicts) for c in checks)} cases passed")
+    return 0 if doc["passed"] else 1
+
+
+def register(subparsers):
+    """Add ``crosscheck`` to the ``ufcmt`` parser."""
+    p = subparsers.add_parser(
+        "crosscheck", help="validate MSTMM and its FMU against exudyn, FMPy and "
+                           "python-control")
+    p.add_argument("--model", action="append", metavar="PATH",
+                   help="model TOML file (repeatable; default: the bundled UFCMT)")
+    p.add_argument("--examples", action="store_true",
+                   help="also check every bundled example model (after --model or the UFCMT)")
+    p.add_argument("--report", metavar="DIR", help="write DIR/crosscheck.html")
+    p.add_argument("--fmax", type=float, default=1200.0,
+                   help="band of the modal comparison [Hz] (default 1200)")
+    p.add_argument("--meshes", type=int, nargs="+", default=[4, 8, 16, 32, 64, 128],
+                   help="beam elements per beam of the exudyn mesh study "
+                        "(default 4 8 16 32 64 128; verdicts at the last)")
+    p.add_argument("--no-time", action="store_true", help="skip the time responses")
+    p.add_argument("--no-reductions", action="store_true", help="skip the reductions")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.set_defaults(func=_cmd)

@@ -1,0 +1,156 @@
+"""Cases as data and the comparison API: structured verdicts, not booleans.
+
+Every case names the engine it compares with MSTMM (``exudyn``, ``fmu``, ``control``),
+its metric, its tolerance and the reason for that tolerance.  A :class:`Verdict` records
+the measured value with the maximum absolute and relative errors behind it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+__all__ = ["Case", "Verdict", "CASES", "verdict", "modal_verdicts"]
+
+
+@dataclass(frozen=True)
+class Case:
+    """A comparison with its tolerance.
+
+    Parameters
+    ----------
+    name : str
+        Case name (``"frequencies"``, ``"mac"``, ...).
+    engine : str
+        The engine compared with MSTMM: ``"exudyn"``, ``"fmu"``, ``"control"`` (a pair
+        ``"exudyn-fmu"`` for time responses).
+    metric : str
+        What ``value`` measures, with its unit.
+    tolerance : float
+        Limit of ``value``.
+    reason : str
+        Why this tolerance.
+    sense : {"max", "min"}
+        ``"max"``: passes when ``value <= tolerance``; ``"min"``: when ``value >= tolerance``.
+    """
+
+    name: str
+    engine: str
+    metric: str
+    tolerance: float
+    reason: str
+    sense: str = "max"
+
+    def __post_init__(self):
+        if self.sense not in ("max", "min"):
+            raise ValueError(f"case {self.name}: sense must be 'max' or 'min', got "
+                             f"{self.sense!r}")
+        if not math.isfinite(self.tolerance):
+            raise ValueError(f"case {self.name}: tolerance must be finite, got "
+                             f"{self.tolerance}")
+        if not self.reason:
+            raise ValueError(f"case {self.name}: a tolerance needs its reason")
+
+    def passes(self, value: float) -> bool:
+        if not math.isfinite(value):
+            return False
+        return value <= self.tolerance if self.sense == "max" else value >= self.tolerance
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """Outcome of one case on one model.
+
+    Attributes
+    ----------
+    model : str
+    case, engine, metric : str
+    value, tolerance : float
+    passed : bool
+    max_abs_error, max_rel_error : float
+        Largest absolute error (in the metric's quantity, e.g. Hz or m) and relative error
+        behind ``value`` (nan where not meaningful).
+    reason : str
+        The case's reason for its tolerance.
+    details : dict
+        Per-mode or per-order numbers, settings, notes (JSON-able).
+    """
+
+    model: str
+    case: str
+    engine: str
+    metric: str
+    value: float
+    tolerance: float
+    passed: bool
+    max_abs_error: float
+    max_rel_error: float
+    reason: str
+    details: dict = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        return f"{self.model}: {self.case} [{self.engine}]"
+
+    def as_json(self) -> dict:
+        d = asdict(self)
+        d["name"] = self.name
+        return d
+
+
+def verdict(case: Case, model: str, value: float, *, max_abs_error=float("nan"),
+            max_rel_error=float("nan"), details=None) -> Verdict:
+    """Judge ``value`` against ``case``."""
+    value = float(value)
+    return Verdict(model, case.name, case.engine, case.metric, value, case.tolerance,
+                   case.passes(value), float(max_abs_error), float(max_rel_error),
+                   case.reason, dict(details or {}))
+
+
+#: The cases, each with its tolerance and the reason for it.
+CASES = {
+    "frequencies": Case(
+        "frequencies", "exudyn",
+        "max |f_exudyn / f_mstmm - 1| over the modes <= f_max at the finest beam mesh [-]",
+        0.005,
+        "issue 10 target (0.5 %) once the mesh has converged: the linear geometrically "
+        "exact beam converges as h^2 (the table shows it); rigid bodies and hinges are "
+        "exact in both engines, where the difference is round-off (< 1e-6)"),
+    "mode_count": Case(
+        "mode_count", "exudyn",
+        "|number of modes <= f_max (exudyn, finest mesh) - number (MSTMM)|",
+        0.0, "the same model must have the same number of modes in the band"),
+    "mac": Case(
+        "mac", "exudyn",
+        "min diagonal MAC at the sample points (subspace MAC for repeated modes) [-]",
+        0.95, "issue 10 target: the same mode shapes (MAC 1 is identical shapes)",
+        sense="min"),
+}
+
+
+def modal_verdicts(model: str, study) -> list:
+    """Verdicts of the frequency, mode-count and MAC cases for a convergence study."""
+    from crosscheck.modal import paired_mac
+    ref, ex = study.mstmm, study.finest
+    n = min(len(ref), len(ex))
+    rel = np.abs(ex.frequencies_hz[:n] / ref.frequencies_hz[:n] - 1.0) if n else np.zeros(0)
+    ab = np.abs(ex.frequencies_hz[:n] - ref.frequencies_hz[:n]) if n else np.zeros(0)
+    mesh = study.meshes[-1]
+    settings = {"beam_elements": mesh, **{k: v for k, v in ex.settings.items()
+                                          if k != "solver"}}
+    out = [verdict(CASES["frequencies"], model, rel.max() if n else 0.0,
+                   max_abs_error=ab.max() if n else 0.0, max_rel_error=rel.max() if n else 0.0,
+                   details={"mstmm_hz": ref.frequencies_hz.tolist(),
+                            "exudyn_hz": ex.frequencies_hz.tolist(), **settings})]
+    dn = abs(len(ex) - len(ref))
+    out.append(verdict(CASES["mode_count"], model, dn, max_abs_error=dn,
+                       max_rel_error=dn / max(len(ref), 1),
+                       details={"mstmm": len(ref), "exudyn": len(ex)}))
+    mac = paired_mac(ref, ex)
+    out.append(verdict(CASES["mac"], model, mac.min() if mac.size else 1.0,
+                       max_abs_error=(1 - mac).max() if mac.size else 0.0,
+                       max_rel_error=(1 - mac).max() if mac.size else 0.0,
+                       details={"diagonal_mac": mac.tolist()}))
+    return out

@@ -1,0 +1,331 @@
+"""An exudyn 1.13 rigid-flexible multibody model generated from a parsed mstmm model file.
+
+The generator reads the *elements* of a :class:`mstmm.System` (the model file), never the
+project's own global M/K formulation (:mod:`mstmm.global_form`), so that exudyn is an
+independent oracle of the same physics:
+
+* every rigid body and lumped mass becomes an exudyn rigid body (node at its centre of
+  mass, ``NodeRigidBodyRxyz``, identity reference rotation, its mass and full inertia
+  tensor); a massless flake becomes a massless rigid body held by its rigid hinges;
+* every elastic hinge becomes a 6-DOF rigid-body spring-damper
+  (``ObjectConnectorRigidBodySpringDamper``, what ``CreateRigidBodySpringDamper`` makes,
+  intrinsic formulation) in the hinge frame, with both markers at the hinge point (the
+  spring is unloaded in the reference configuration) and the hinge's dampers; the
+  directions a hinge holds rigidly (``inf``) become an ``ObjectJointGeneric`` with those
+  axes constrained.  The markers are made here because a beam end is a node (a
+  ``MarkerNodeRigid``), which the ``Create*`` helpers do not place at a point;
+* every beam becomes ``N`` ``ObjectBeamGeometricallyExact`` elements on Rxyz nodes in the
+  beam frame, with a ``BeamSection`` of EA, GA, GJ, EI_y, EI_z, mass and rotary inertia
+  per length (see :class:`ExudynSettings` for the shear and rotary-inertia factors that
+  make exudyn's shear-deformable beam the Euler-Bernoulli beam of the model file);
+* grounded hinges join a fixed ``ObjectGround``.
+
+Rotation parameters: exudyn 1.13 linearises Lie-group (rotation-vector) nodes wrongly, so
+only Rxyz (Tait-Bryan) nodes are used.  At the zero reference angles of the rigid bodies
+the angle increments are the small rotations of the mstmm state vector.  A beam whose
+frame is near the Rxyz singularity (local z along global x) is refused.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+from mstmm.elements import GROUND, Beam, Hinge, RigidBody
+
+__all__ = ["ExudynSettings", "ExudynModel", "build_exudyn_model", "exudyn_version"]
+
+
+def exudyn_version() -> str:
+    import exudyn
+    return str(exudyn.__version__)
+
+
+@dataclass(frozen=True)
+class ExudynSettings:
+    """Settings of the generated exudyn model (recorded next to every comparison).
+
+    Parameters
+    ----------
+    beam_elements : int
+        Number of ``ObjectBeamGeometricallyExact`` elements per beam.
+    shear_factor : float
+        Shear stiffness ``GA`` of the beam section is ``shear_factor * G A``.  exudyn's
+        element is shear deformable (Timoshenko); the model file's beam is
+        Euler-Bernoulli (no shear strain), which is the limit ``shear_factor -> inf``.
+        100 leaves a shear flexibility of 1.3 % of the bending flexibility of the
+        UFCMT's short spindle shafts (L/d = 0.6; < 0.01 % for the 1 m example beams).
+        Larger factors are not better: exudyn differentiates the element forces
+        numerically, and with 1e3 the round-off of the stiff shear terms already moves
+        the UFCMT's softest modes (7.5 Hz) by 0.14 % at 32 elements per beam and by 5 %
+        at 128 (measured; docs/crosscheck.md).
+    rotary_factor : float
+        Rotary inertia of bending per length is ``rotary_factor * rho I``.  The model
+        file's beam has no rotary inertia of bending (Euler-Bernoulli, as
+        ``mstmm.global_form.beam_element_matrices``); exudyn needs a positive one for a
+        regular mass matrix, so a small factor is used (it only creates
+        section-rotation modes far above the band).
+    flake_mass : float  [kg]
+        Mass given to a massless flake (0: massless; it is then held by its rigid
+        hinges through the constraint projection).
+    damping : {"model", "none", "rayleigh"}
+        ``"model"``: the hinges' own dampers; ``"none"``; ``"rayleigh"``: hinges get
+        ``beta k`` and beams ``beta`` times their section stiffness, ``beta`` below.
+    beta : float  [s]
+        Stiffness-proportional damping coefficient for ``damping="rayleigh"``.
+    """
+
+    beam_elements: int = 8
+    shear_factor: float = 1e2
+    rotary_factor: float = 1e-2
+    flake_mass: float = 0.0
+    damping: str = "model"
+    beta: float = 0.0
+
+    def __post_init__(self):
+        if int(self.beam_elements) != self.beam_elements or self.beam_elements < 1:
+            raise ValueError(f"beam_elements must be an integer >= 1, got {self.beam_elements}")
+        for name in ("shear_factor", "rotary_factor"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if self.flake_mass < 0:
+            raise ValueError(f"flake_mass must be >= 0, got {self.flake_mass}")
+        if self.damping not in ("model", "none", "rayleigh"):
+            raise ValueError(f"damping must be 'model', 'none' or 'rayleigh', got "
+                             f"{self.damping!r}")
+        if self.beta < 0:
+            raise ValueError(f"beta must be >= 0, got {self.beta}")
+
+
+@dataclass
+class ExudynModel:
+    """The assembled exudyn system and the maps from model elements to its coordinates.
+
+    Attributes
+    ----------
+    SC, mbs : exudyn SystemContainer and MainSystem (assembled).
+    system : mstmm.System the model was generated from.
+    settings : ExudynSettings
+    body_items : dict element id -> exudyn ObjectIndex (rigid bodies, flakes)
+    body_nodes : dict element id -> exudyn NodeIndex (rigid bodies, flakes)
+    beam_nodes : dict beam id -> list of (s [m], NodeIndex) along the beam axis
+    n_ode2, n_ae : int
+        ODE2 coordinates and algebraic equations.
+    build_s : float  [s]
+        Wall time of generation and assembly.
+    """
+
+    SC: object
+    mbs: object
+    system: object
+    settings: ExudynSettings
+    body_items: dict = field(default_factory=dict)
+    body_nodes: dict = field(default_factory=dict)
+    beam_nodes: dict = field(default_factory=dict)
+    ground: object = None
+    n_ode2: int = 0
+    n_ae: int = 0
+    build_s: float = 0.0
+
+    # ---------------------------------------------------------------- coordinates
+    def node_dofs(self, node) -> np.ndarray:
+        """ODE2 indices of a rigid node: ``[x, y, z, ax, ay, az]`` (Rxyz angles)."""
+        i0 = self.mbs.GetNodeODE2Index(node)
+        return np.arange(i0, i0 + 6)
+
+    def point_rows(self, body: int, at, kind: str = "translation") -> np.ndarray:
+        """Linear map, shape (3, n_ode2), from ODE2 coordinates to the displacement
+        (``kind="translation"``, [m]) or the small rotation (``"rotation"``, [rad]) of the
+        material point ``at`` [m] of ``body`` (small motion about the reference)."""
+        from exudyn.rigidBodyUtilities import RotXYZ2G
+        el = self.system.element(body)
+        at = np.asarray(at, dtype=float)
+        T = np.zeros((3, self.n_ode2))
+        if isinstance(el, RigidBody):
+            d = self.node_dofs(self.body_nodes[body])
+            if kind == "rotation":
+                # small rotations = Rxyz angle increments at zero reference angles
+                T[:, d[3:]] = np.eye(3)
+                return T
+            T[:, d[:3]] = np.eye(3)
+            T[:, d[3:]] = -_skew(at - el.cm)          # r_P = r - l~ theta
+            return T
+        if isinstance(el, Beam):
+            s = float((at - el.start) @ el.frame[:, 0])
+            nodes = self.beam_nodes[body]
+            ss = np.array([n[0] for n in nodes])
+            k = int(np.clip(np.searchsorted(ss, s) - 1, 0, len(ss) - 2))
+            w = (s - ss[k]) / (ss[k + 1] - ss[k])
+            for node, wk in ((nodes[k][1], 1 - w), (nodes[k + 1][1], w)):
+                d = self.node_dofs(node)
+                if kind == "rotation":
+                    ref = self.mbs.GetNodeParameter(node, "referenceCoordinates")[3:6]
+                    T[:, d[3:]] += wk * RotXYZ2G(ref)     # omega = G(angles) d(angles)
+                else:
+                    T[:, d[:3]] += wk * np.eye(3)
+            return T
+        raise ValueError(f"element {body} is a hinge; points lie on bodies")
+
+    def named_point_rows(self, name: str) -> np.ndarray:
+        p = self.system.point(name)
+        return self.point_rows(p.body, p.at)
+
+
+def _skew(v):
+    x, y, z = v
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def _hinge_damping(h: Hinge, settings: ExudynSettings):
+    if settings.damping == "none":
+        return np.zeros(3), np.zeros(3)
+    if settings.damping == "rayleigh":
+        k = np.where(np.isinf(h.k), 0.0, h.k)
+        kr = np.where(np.isinf(h.kr), 0.0, h.kr)
+        return settings.beta * k, settings.beta * kr
+    return np.asarray(h.c, float), np.asarray(h.cr, float)
+
+
+def build_exudyn_model(system, settings: Optional[ExudynSettings] = None) -> ExudynModel:
+    """Generate and assemble the exudyn model of ``system`` (see the module docstring).
+
+    Parameters
+    ----------
+    system : mstmm.System
+        A parsed model file (``mstmm.modelfile.load_model``).
+    settings : ExudynSettings, optional
+
+    Returns
+    -------
+    ExudynModel
+    """
+    import exudyn as exu
+    import exudyn.itemInterface as eii
+    from exudyn.rigidBodyUtilities import RotationMatrix2RotXYZ
+
+    settings = settings or ExudynSettings()
+    t0 = time.perf_counter()
+    SC = exu.SystemContainer()
+    mbs = SC.AddSystem()
+    model = ExudynModel(SC, mbs, system, settings)
+    model.ground = mbs.AddObject(eii.ObjectGround(referencePosition=[0.0, 0.0, 0.0]))
+
+    for el in system.bodies:
+        if isinstance(el, RigidBody):
+            m = el.mass
+            J = np.array(el.inertia, dtype=float)
+            if el.kind == "flake":
+                m = settings.flake_mass
+                J = np.eye(3) * settings.flake_mass * 1e-4
+            elif el.kind == "lumped_mass":
+                # a point mass has no rotational inertia; exudyn needs a regular one
+                floor = 1e-9 * m * system.length_scale ** 2
+                J = J + floor * np.eye(3)
+            node = mbs.AddNode(eii.NodeRigidBodyRxyz(
+                referenceCoordinates=list(el.cm) + [0.0, 0.0, 0.0]))
+            obj = mbs.AddObject(eii.ObjectRigidBody(
+                mass=float(m), inertia=[J[0, 0], J[1, 1], J[2, 2], J[1, 2], J[0, 2], J[0, 1]],
+                centerOfMass=[0.0, 0.0, 0.0], nodeNumber=node))
+            model.body_items[el.id] = obj
+            model.body_nodes[el.id] = node
+        elif isinstance(el, Beam):
+            _add_beam(model, el, exu, eii, RotationMatrix2RotXYZ)
+
+    for h in system.hinges:
+        _add_hinge(model, h, eii)
+
+    mbs.Assemble()
+    model.n_ode2 = mbs.systemData.ODE2Size()
+    model.n_ae = mbs.systemData.AEsize()
+    model.build_s = time.perf_counter() - t0
+    return model
+
+
+def _add_beam(model: ExudynModel, b: Beam, exu, eii, rot2xyz):
+    s = model.settings
+    R = np.array(b.frame, dtype=float)
+    if abs(R[0, 2]) > 0.99:
+        raise ValueError(f"beam {b.id}: its local z axis lies along global x, the "
+                         "singular orientation of Rxyz nodes; not supported")
+    angles = list(rot2xyz(R))
+    L = b.length
+    n = int(s.beam_elements)
+    sec = exu.BeamSection()
+    K = np.diag([b.E * b.A, s.shear_factor * b.G * b.A, s.shear_factor * b.G * b.A,
+                 b.G * b.J, b.E * b.Iy, b.E * b.Iz])
+    sec.stiffnessMatrix = K
+    if s.damping == "rayleigh":
+        sec.dampingMatrix = s.beta * K
+    sec.massPerLength = b.rho * b.A
+    rho = b.rho if b.rho > 0 else 1e-9
+    sec.inertia = np.diag([rho * b.Ip, s.rotary_factor * rho * b.Iy,
+                           s.rotary_factor * rho * b.Iz])
+    nodes = []
+    for k in range(n + 1):
+        sk = L * k / n
+        p = b.start + sk * R[:, 0]
+        node = model.mbs.AddNode(eii.NodeRigidBodyRxyz(
+            referenceCoordinates=list(p) + angles))
+        nodes.append((sk, node))
+    for k in range(n):
+        model.mbs.AddObject(eii.ObjectBeamGeometricallyExact(
+            nodeNumbers=[nodes[k][1], nodes[k + 1][1]], length=L / n, sectionData=sec))
+    model.beam_nodes[b.id] = nodes
+
+
+def _item_at(model: ExudynModel, end, at):
+    """(item, local position) of one end of a hinge for the exudyn Create* helpers."""
+    if end == GROUND:
+        return model.ground, list(np.asarray(at, float))
+    el = model.system.element(end)
+    if isinstance(el, RigidBody):
+        return model.body_items[end], list(np.asarray(at, float) - el.cm)
+    nodes = model.beam_nodes[end]
+    which = model.system._beam_end(el, at)
+    node = nodes[0][1] if which == "start" else nodes[-1][1]
+    return node, [0.0, 0.0, 0.0]
+
+
+def _rigid_marker(model, end, at, R, eii):
+    """A rigid marker at the hinge point ``at`` of one end (body, beam-end node, ground),
+    turned into the hinge frame ``R``: ``(marker, rotation left for the connector)``.
+
+    A body or ground marker carries the joint rotation in its ``localHT``; a node
+    marker (beam end) cannot, so its connector gets ``rotationMarker`` = beam frame^T R.
+    """
+    import exudyn as exu
+    item, local = _item_at(model, end, at)
+    mbs = model.mbs
+    if end != GROUND and isinstance(model.system.element(end), Beam):
+        rot = np.array(model.system.element(end).frame).T @ R
+        return mbs.AddMarker(eii.MarkerNodeRigid(nodeNumber=item)), rot
+    # bodies and ground have the identity reference rotation
+    return mbs.AddMarker(eii.MarkerBodyRigid(bodyNumber=item,
+                                             localHT=exu.HT(R, local))), None
+
+
+def _add_hinge(model: ExudynModel, h: Hinge, eii):
+    mbs = model.mbs
+    R = np.array(h.frame, dtype=float)
+    a, b = h.between
+    m0, rot0 = _rigid_marker(model, a, h.at, R, eii)
+    m1, rot1 = _rigid_marker(model, b, h.at, R, eii)
+    rot = {}
+    if rot0 is not None:
+        rot["rotationMarker0"] = rot0
+    if rot1 is not None:
+        rot["rotationMarker1"] = rot1
+    rigid = np.concatenate([np.isinf(h.k), np.isinf(h.kr)])
+    k6 = np.where(rigid, 0.0, np.concatenate([h.k, h.kr]))
+    c, cr = _hinge_damping(h, model.settings)
+    c6 = np.where(rigid, 0.0, np.concatenate([c, cr]))
+    if (~rigid).any():
+        mbs.AddObject(eii.ObjectConnectorRigidBodySpringDamper(
+            markerNumbers=[m0, m1], stiffness=np.diag(k6), damping=np.diag(c6),
+            useIntrinsicFormulation=True, **rot))
+    if rigid.any():
+        mbs.AddObject(eii.ObjectJointGeneric(
+            markerNumbers=[m0, m1], constrainedAxes=[int(x) for x in rigid], **rot))

@@ -1,0 +1,236 @@
+"""Natural frequencies and mode shapes of the same model from MSTMM and from exudyn.
+
+Both engines read the same parsed model file.  Mode shapes are compared by the modal
+assurance criterion on a common set of *sample coordinates*: the translation of every
+rigid body's centre of mass and its rotation scaled by the model's length scale (so
+every entry is in metres), and the translation of points along every beam axis.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Optional, Sequence
+
+import numpy as np
+
+from mstmm.elements import Beam, RigidBody
+
+from crosscheck.exudyn_model import ExudynSettings, build_exudyn_model
+
+__all__ = ["ModeSet", "sample_points", "mstmm_modes", "exudyn_modes", "mac_matrix",
+           "paired_mac", "ConvergenceStudy", "convergence_study"]
+
+#: beam sample points per beam for the MAC (including both ends)
+BEAM_SAMPLES = 9
+
+
+@dataclass(frozen=True)
+class ModeSet:
+    """Modes of one engine in ``(0, fmax_hz]`` with shapes at the sample coordinates.
+
+    Attributes
+    ----------
+    engine : str
+        ``"mstmm"`` or ``"exudyn"``.
+    frequencies_hz : ndarray, shape (n,)  [Hz]
+    shapes : ndarray, shape (n_coords, n)  [m]
+        Sample coordinates (see :func:`sample_points`) of every mode (arbitrary scale).
+    elapsed_s : float  [s]
+        Wall time of the analysis (model generation, eigen solve, shapes).
+    settings : dict
+        Engine settings (mesh, solver).
+    """
+
+    engine: str
+    frequencies_hz: np.ndarray
+    shapes: np.ndarray
+    elapsed_s: float
+    settings: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        f = np.asarray(self.frequencies_hz, dtype=float)
+        S = np.asarray(self.shapes, dtype=float)
+        if S.ndim != 2 or S.shape[1] != f.size:
+            raise ValueError(f"{self.engine}: shapes must have one column per mode, got "
+                             f"{S.shape} for {f.size} modes")
+        object.__setattr__(self, "frequencies_hz", f)
+        object.__setattr__(self, "shapes", S)
+
+    def __len__(self):
+        return int(self.frequencies_hz.size)
+
+
+def sample_points(system) -> list:
+    """The sample coordinates: list of ``(body id, point [m], kind)``.
+
+    ``kind`` is ``"translation"`` (3 coordinates) or ``"rotation"`` (3 coordinates,
+    rotation times ``system.length_scale``).  Rigid bodies contribute their centre of
+    mass (translation and rotation; massless flakes are skipped), beams
+    :data:`BEAM_SAMPLES` equidistant points on their axis (translation).
+    """
+    out = []
+    for b in system.bodies:
+        if isinstance(b, RigidBody):
+            if b.kind == "flake":
+                continue
+            out.append((b.id, np.array(b.cm, float), "translation"))
+            out.append((b.id, np.array(b.cm, float), "rotation"))
+        elif isinstance(b, Beam):
+            for s in np.linspace(0.0, 1.0, BEAM_SAMPLES):
+                p = b.start + s * (b.end - b.start)
+                out.append((b.id, p, "translation"))
+                out.append((b.id, p, "rotation"))
+    return out
+
+
+def mstmm_modes(system, fmax_hz: float, modal=None) -> ModeSet:
+    """MSTMM natural frequencies (``natural_frequencies``) and shapes (``mode_shapes``)."""
+    from mstmm.eigen import natural_frequencies
+    from mstmm.modes import mode_shapes
+    t0 = time.perf_counter()
+    res = modal if modal is not None else natural_frequencies(system, fmax_hz=fmax_hz)
+    shapes = mode_shapes(res)
+    L = system.length_scale
+    cols = []
+    for sh in shapes:
+        col = []
+        for body, at, kind in sample_points(system):
+            m = sh.motion(body, at)
+            col.append(m[:3] if kind == "translation" else L * m[3:6])
+        cols.append(np.concatenate(col) if col else np.zeros(0))
+    S = np.array(cols).T if cols else np.zeros((3 * len(sample_points(system)), 0))
+    return ModeSet("mstmm", res.frequencies_hz, S, time.perf_counter() - t0,
+                   {"solver": "mstmm.eigen.natural_frequencies (transfer matrix method, "
+                              "seeded search, verified count)",
+                    "verified": bool(res.verified), "rigid_body_modes": res.rigid_body_modes,
+                    "search_s": float(res.elapsed_s)})
+
+
+def exudyn_modes(system, fmax_hz: float, settings: Optional[ExudynSettings] = None,
+                 rigid_body_modes: Optional[int] = None) -> ModeSet:
+    """exudyn natural frequencies and shapes (``mbs.ComputeODE2Eigenvalues``).
+
+    The system is undamped (``damping="none"``); constraints (the rigid directions of
+    hinges) are projected out by exudyn's SVD null-space projection.  exudyn builds the
+    stiffness matrix by numerical differentiation of the forces (relative perturbation
+    of the static solver's default ``numericalDifferentiation`` settings).  The lowest
+    ``rigid_body_modes`` eigenvalues (6 per free-floating part, numerically near zero but
+    not exactly zero) are left out, as MSTMM leaves them out.
+    """
+    import dataclasses
+    settings = dataclasses.replace(settings or ExudynSettings(), damping="none")
+    if rigid_body_modes is None:
+        rigid_body_modes = 6 * sum(1 for b in system.topology.boundaries
+                                   if b.kind == "root_free")
+    t0 = time.perf_counter()
+    model = build_exudyn_model(system, settings)
+    ev, vec = model.mbs.ComputeODE2Eigenvalues(convert2Frequencies=False,
+                                               useAbsoluteValues=True)
+    ev = np.asarray(ev, float)
+    vec = np.asarray(vec, float)
+    order = np.argsort(ev)
+    ev, vec = ev[order][rigid_body_modes:], vec[:, order][:, rigid_body_modes:]
+    f = np.sqrt(np.abs(ev)) / (2 * np.pi)
+    keep = f <= fmax_hz
+    f, vec = f[keep], vec[:, keep]
+    L = system.length_scale
+    rows = []
+    for body, at, kind in sample_points(system):
+        T = model.point_rows(body, at, kind)
+        rows.append(L * T if kind == "rotation" else T)
+    P = np.vstack(rows) if rows else np.zeros((0, model.n_ode2))
+    return ModeSet("exudyn", f, P @ vec, time.perf_counter() - t0,
+                   {"solver": "exudyn ComputeODE2Eigenvalues (dense scipy eigh, SVD "
+                              "null-space projection of the constraints)",
+                    "beam_elements": settings.beam_elements,
+                    "shear_factor": settings.shear_factor,
+                    "rotary_factor": settings.rotary_factor,
+                    "n_ode2": model.n_ode2, "n_constraints": model.n_ae,
+                    "build_s": model.build_s})
+
+
+def mac_matrix(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """Modal assurance criterion ``|a_i^T b_j|^2 / (|a_i|^2 |b_j|^2)``, shape (n_a, n_b)."""
+    num = np.abs(A.T @ B) ** 2
+    den = np.outer(np.sum(A * A, 0), np.sum(B * B, 0))
+    return num / np.where(den > 0, den, np.inf)
+
+
+def clusters(f: np.ndarray, rel: float = 1e-3) -> list:
+    """Index groups of modes closer than ``rel`` (relative) to their neighbour."""
+    groups = []
+    for i in range(len(f)):
+        if groups and f[i] - f[groups[-1][-1]] <= rel * f[i]:
+            groups[-1].append(i)
+        else:
+            groups.append([i])
+    return groups
+
+
+def paired_mac(ref: ModeSet, other: ModeSet, rel: float = 1e-3) -> np.ndarray:
+    """Diagonal MAC of mode ``i`` of ``ref`` with mode ``i`` of ``other``.
+
+    For a group of (near-)repeated modes of ``ref`` (closer than ``rel``) any basis of
+    their eigenspace is a valid set of shapes, so the MAC of each with the *subspace*
+    spanned by the same-numbered modes of ``other`` is used instead: the share of
+    ``|a_i|^2`` in the orthogonal projection onto that subspace (equal to the MAC for a
+    simple mode).
+    """
+    n = min(len(ref), len(other))
+    out = np.zeros(n)
+    for g in clusters(ref.frequencies_hz[:n], rel):
+        Q, _ = np.linalg.qr(other.shapes[:, g])
+        for i in g:
+            a = ref.shapes[:, i]
+            out[i] = float(np.sum((Q.T @ a) ** 2) / (a @ a)) if a @ a > 0 else 0.0
+    return out
+
+
+@dataclass(frozen=True)
+class ConvergenceStudy:
+    """exudyn frequencies at several beam meshes against MSTMM.
+
+    Attributes
+    ----------
+    meshes : tuple of int
+        Beam elements per beam (one entry ``(0,)`` for a model without beams).
+    mstmm : ModeSet
+    exudyn : tuple of ModeSet, one per mesh
+    """
+
+    mstmm: ModeSet
+    meshes: tuple
+    exudyn: tuple
+
+    def rel_errors(self) -> np.ndarray:
+        """Relative frequency errors, shape (n_meshes, n_mstmm_modes); nan where exudyn
+        has fewer modes in the band."""
+        n = len(self.mstmm)
+        out = np.full((len(self.meshes), n), np.nan)
+        for k, ex in enumerate(self.exudyn):
+            m = min(n, len(ex))
+            out[k, :m] = ex.frequencies_hz[:m] / self.mstmm.frequencies_hz[:m] - 1.0
+        return out
+
+    @property
+    def finest(self) -> ModeSet:
+        return self.exudyn[-1]
+
+
+def convergence_study(system, fmax_hz: float, meshes: Sequence[int] = (4, 8, 16, 32, 64, 128),
+                      settings: Optional[ExudynSettings] = None, modal=None,
+                      progress=None) -> ConvergenceStudy:
+    """MSTMM modes and exudyn modes at each beam mesh in ``meshes`` (one run without beams)."""
+    import dataclasses
+    settings = settings or ExudynSettings()
+    ref = mstmm_modes(system, fmax_hz, modal)
+    has_beams = any(isinstance(b, Beam) for b in system.bodies)
+    meshes = tuple(int(m) for m in meshes) if has_beams else (0,)
+    runs = []
+    for n in meshes:
+        s = dataclasses.replace(settings, beam_elements=max(n, 1))
+        runs.append(exudyn_modes(system, fmax_hz, s, ref.settings["rigid_body_modes"]))
+        if progress is not None:
+            progress()
+    return ConvergenceStudy(ref, meshes, tuple(runs))

@@ -1,0 +1,104 @@
+"""exudyn against MSTMM on every example model and the UFCMT: frequencies, mode count, MAC.
+
+These run the same cases as ``ufcmt crosscheck`` (``crosscheck.compare.CASES``, with
+their tolerances and reasons there).  Reduced: the mesh study runs only the coarsest
+and the finest mesh of the CLI's default (16 and 128 elements per beam) -- the
+intermediate meshes are for the convergence table only, the verdicts use the finest.
+Nothing here hard-codes a UFCMT frequency: the model is being reworked.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from mstmm.elements import Hinge
+from mstmm.modelfile import default_model_path, examples_dir, list_examples, load_model
+
+from crosscheck.compare import CASES, modal_verdicts
+from crosscheck.exudyn_model import ExudynSettings, build_exudyn_model
+from crosscheck.modal import convergence_study, exudyn_modes, mstmm_modes, paired_mac
+
+FMAX_HZ = 1200.0
+MODELS = [*list_examples(), default_model_path()]
+
+
+@pytest.mark.parametrize("path", MODELS, ids=lambda p: p.stem)
+def test_cases_pass_on_every_model(path):
+    system = load_model(path)
+    study = convergence_study(system, FMAX_HZ, meshes=(16, 128))
+    verdicts = modal_verdicts(path.stem, study)
+    assert {v.case for v in verdicts} == {"frequencies", "mode_count", "mac"}
+    for v in verdicts:
+        assert v.engine == "exudyn" and "exudyn" in v.name
+        assert v.passed, (v.name, v.value, v.tolerance, v.details)
+    assert len(study.mstmm) > 0
+
+
+def test_closed_form_chain_in_exudyn_alone():
+    """The generator alone against the closed form in the model file (not via MSTMM):
+    the fixed-free chain's axial modes, f_j = 4.5300 .. 30.5416 Hz (5 digits given)."""
+    system = load_model(examples_dir() / "spring_mass_chain.toml")
+    ex = exudyn_modes(system, 40.0)
+    ref = [m["frequency_hz"] for m in system.references["modes"]]
+    assert len(ex) == 5
+    np.testing.assert_allclose(ex.frequencies_hz, ref, rtol=2e-5)  # 5-6 digits in the file
+
+
+def test_beam_converges_as_h_squared():
+    """The linear geometrically exact beam: halving the element length divides the
+    frequency error by about 4 (measured 3.9-4.1 on the first modes)."""
+    system = load_model(examples_dir() / "cantilever_beam.toml")
+    ref = mstmm_modes(system, 300.0)
+    e = [exudyn_modes(system, 300.0, ExudynSettings(beam_elements=n)).frequencies_hz[:4]
+         / ref.frequencies_hz[:4] - 1 for n in (8, 16, 32)]
+    ratios = np.array(e[0]) / np.array(e[1]), np.array(e[1]) / np.array(e[2])
+    for r in ratios:
+        assert np.all((r > 3.0) & (r < 5.0)), ratios
+
+
+def test_a_wrong_model_fails():
+    """A hinge 10 % stiffer in exudyn only: the frequency case must fail."""
+    system = load_model(examples_dir() / "rigid_body_on_springs.toml")
+    h = next(e for e in system.elements if isinstance(e, Hinge))
+    stiffer = system.with_element(dataclasses.replace(h, k=h.k * 1.1))
+    study = convergence_study(system, 100.0, meshes=(1,))
+    wrong = dataclasses.replace(study, exudyn=(exudyn_modes(stiffer, 100.0),))
+    v = {x.case: x for x in modal_verdicts("wrong", wrong)}
+    assert not v["frequencies"].passed
+    assert v["frequencies"].max_rel_error > 1e-3
+
+
+def test_mac_detects_a_swapped_pair():
+    system = load_model(examples_dir() / "closed_loop.toml")
+    ref = mstmm_modes(system, 200.0)
+    ex = exudyn_modes(system, 200.0)
+    assert paired_mac(ref, ex).min() > 0.999
+    S = ex.shapes.copy()
+    S[:, [0, 1]] = S[:, [1, 0]]
+    swapped = dataclasses.replace(ex, shapes=S)
+    assert paired_mac(ref, swapped)[:2].max() < 0.5
+
+
+def test_generator_structure():
+    """One node per rigid body and per beam node, one joint per rigid hinge direction
+    set; constraints only where the file says inf."""
+    system = load_model(examples_dir() / "cantilever_beam.toml")
+    m = build_exudyn_model(system, ExudynSettings(beam_elements=5))
+    # beam: 6 nodes x 6, tip block: 6
+    assert m.n_ode2 == 6 * 6 + 6
+    # two fully rigid hinges (clamp, tip block): 2 x 6 constraint equations
+    assert m.n_ae == 12
+    assert len(m.beam_nodes[2]) == 6
+
+
+@pytest.mark.parametrize("kw", [{"beam_elements": 0}, {"shear_factor": 0.0},
+                                {"damping": "modal"}, {"beta": -1.0}])
+def test_settings_are_validated(kw):
+    with pytest.raises(ValueError):
+        ExudynSettings(**kw)
+
+
+def test_case_table_has_reasons():
+    for c in CASES.values():
+        assert c.reason and c.engine in ("exudyn", "fmu", "control") or "-" in c.engine
