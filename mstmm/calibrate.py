@@ -36,10 +36,10 @@ Kluwer 1995, ch. 7 (penalty methods, regularisation).
 
 from __future__ import annotations
 
+import copy
 import dataclasses
-import tomllib
-from dataclasses import dataclass, field
-from pathlib import Path
+import time
+from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
@@ -49,7 +49,8 @@ from mstmm._blas import single_threaded
 from scipy.linalg import lu_factor, lu_solve
 from scipy.optimize import least_squares, linear_sum_assignment
 
-from mstmm.elements import Beam, Hinge, ModelError, RigidBody
+from mstmm.calib_report import MAC_MIN, CalibrationResult, identifiability
+from mstmm.elements import Beam, Hinge, ModelError, RigidBody, realizability_margins
 from mstmm.global_form import GlobalModel
 from mstmm.reduction import Triplets
 
@@ -69,8 +70,15 @@ class Parameter:
         is scaled and the same increment added to the other), ``E`` (beam:
         scales E and G, the material stiffness), ``cm`` (rigid body: the offset of
         centre-of-mass coordinate ``index`` from ``anchor`` is scaled, e.g. how deep
-        below its top face a head's mass sits; the inertia about the centre of mass and
-        every hinge point stay).
+        below its top face a head's mass sits).  A ``cm`` change redistributes the
+        mass, it does not teleport it: the body's second moments about ``anchor`` stay,
+        so the inertia about the new centre of mass changes by the parallel-axis terms,
+
+            I_cm' = I_cm + m [(|r|^2 1 - r r^T) - (|r'|^2 1 - r' r'^T)],
+
+        ``r = cm - anchor``, ``r' = cm' - anchor`` (moving the centre of mass away from
+        the anchor lowers the inertia about it; a body with ``bounds`` must stay
+        realizable, which :func:`calibrate` enforces).  The hinge points stay.
     lower, upper : float
         Bounds of the factor.
     anchor : (3,) array_like, optional  [m]
@@ -96,7 +104,25 @@ class Parameter:
                                  element=f"parameter '{self.name}'", field="anchor")
 
 
-def _scaled(el, fld, idx, factor, anchor=None):
+def _point_inertia(r):
+    """``|r|^2 1 - r r^T``: the inertia of a unit point mass at ``r`` about the origin."""
+    r = np.asarray(r, dtype=float)
+    return float(r @ r) * np.eye(3) - np.outer(r, r)
+
+
+def _body(el, checked, **fields):
+    """``el`` with ``fields`` replaced: through the constructor (``checked``, every
+    check of :class:`RigidBody` runs) or as a plain copy (inside a fit, where a trial
+    point may be unphysical; the penalties and the final, checked build judge it)."""
+    if checked or not isinstance(el, RigidBody):
+        return dataclasses.replace(el, **fields)
+    new = copy.copy(el)
+    for k, v in fields.items():
+        object.__setattr__(new, k, v)
+    return new
+
+
+def _scaled(el, fld, idx, factor, anchor=None, checked=True):
     if isinstance(el, Hinge) and fld in VECTOR_FIELDS:
         v = np.array(getattr(el, fld), dtype=float)
         if idx is None:
@@ -105,10 +131,10 @@ def _scaled(el, fld, idx, factor, anchor=None):
             v[idx] *= factor
         return dataclasses.replace(el, **{fld: v})
     if isinstance(el, RigidBody) and fld == "mass":
-        return dataclasses.replace(el, mass=el.mass * factor,
-                                   inertia=np.asarray(el.inertia) * factor)
+        return _body(el, checked, mass=el.mass * factor,
+                     inertia=np.asarray(el.inertia) * factor)
     if isinstance(el, RigidBody) and fld == "inertia":
-        return dataclasses.replace(el, inertia=np.asarray(el.inertia) * factor)
+        return _body(el, checked, inertia=np.asarray(el.inertia) * factor)
     if isinstance(el, RigidBody) and fld == "arm_inertia" and idx is not None:
         # mass moved out along axis `idx` (e.g. holder arms along x): point masses on
         # that axis add the same increment to the two perpendicular moments
@@ -117,23 +143,48 @@ def _scaled(el, fld, idx, factor, anchor=None):
         dJ = (factor - 1.0) * J[a, a]
         J[a, a] += dJ
         J[b, b] += dJ
-        return dataclasses.replace(el, inertia=J)
+        return _body(el, checked, inertia=J)
     if isinstance(el, RigidBody) and fld == "cm" and idx is not None:
+        a = np.asarray(anchor, dtype=float)
         cm = np.array(el.cm, dtype=float)
-        cm[idx] = anchor[idx] + (cm[idx] - anchor[idx]) * factor
-        return dataclasses.replace(el, cm=cm)
+        r = cm - a
+        cm[idx] = a[idx] + r[idx] * factor
+        # the second moments about the anchor stay (parallel-axis theorem both ways)
+        J = np.asarray(el.inertia, dtype=float) + el.mass * (
+            _point_inertia(r) - _point_inertia(cm - a))
+        return _body(el, checked, cm=cm, inertia=J)
     if isinstance(el, Beam) and fld == "E":
         return dataclasses.replace(el, E=el.E * factor, G=el.G * factor)
     raise ModelError(f"cannot scale field {fld!r} of a {type(el).__name__}", element=el.id,
                      field=fld)
 
 
-def apply(system, params, theta):
-    """A copy of ``system`` with every parameter's factor applied."""
+def _applied(system, params, theta, ids=None):
+    """Elements (by id) with every factor applied, unchecked (see :func:`_body`)."""
     by_id = dict(system.by_id)
     for p, t in zip(params, theta):
         for eid, fld, idx in p.targets:
-            by_id[eid] = _scaled(by_id[eid], fld, idx, float(t), p.anchor)
+            if ids is None or eid in ids:
+                by_id[eid] = _scaled(by_id[eid], fld, idx, float(t), p.anchor,
+                                     checked=False)
+    return by_id
+
+
+def apply(system, params, theta):
+    """A copy of ``system`` with every parameter's factor applied.
+
+    The changed elements are built by their constructors from the final values (not
+    from the intermediate states of one factor after another), so a body that is not
+    physical -- in particular one that is no longer realizable in its ``bounds`` --
+    raises :class:`ModelError` naming it.
+    """
+    by_id = _applied(system, params, theta)
+    touched = {eid for p in params for eid, _, _ in p.targets}
+    for eid in touched:
+        el = by_id[eid]
+        if isinstance(el, RigidBody):
+            by_id[eid] = RigidBody(**{f.name: getattr(el, f.name)
+                                      for f in dataclasses.fields(RigidBody)})
     return system.replace(elements=tuple(by_id[e.id] for e in system.elements))
 
 
@@ -245,9 +296,13 @@ class _Evaluator:
         # homogeneous: not linear, but the matrices are homogeneous of degree 1 in the
         # factor (hinge stiffnesses on a moving body, a body's mass or inertia that other
         # parameters also change): exact derivatives without differences
+        # (not a body's inertia when a cm factor moves that body: the parallel-axis
+        # terms m (P(r) - P(r')) do not scale with the inertia factor)
         self.homogeneous = [all(
             (isinstance(by_id[eid], Hinge) and fld in ("k", "kr", "c", "cr"))
-            or (isinstance(by_id[eid], RigidBody) and fld in ("mass", "inertia"))
+            or (isinstance(by_id[eid], RigidBody) and fld == "mass")
+            or (isinstance(by_id[eid], RigidBody) and fld == "inertia"
+                and eid not in cm_bodies)
             for eid, fld, _ in p.targets) for p in self.params]
         for j, p in enumerate(self.params):
             ok = True
@@ -276,8 +331,8 @@ class _Evaluator:
                 hi, lo = el, el
                 for e2, fld, idx in p.targets:
                     if e2 == eid:
-                        hi = _scaled(hi, fld, idx, 1.5, p.anchor)
-                        lo = _scaled(lo, fld, idx, 0.5, p.anchor)
+                        hi = _scaled(hi, fld, idx, 1.5, p.anchor, checked=False)
+                        lo = _scaled(lo, fld, idx, 0.5, p.anchor, checked=False)
                 terms += [(1.0, hi, None), (-1.0, lo, None)]
             self.U[j] = self.gm0.element_combination(terms, damping=True)
         self._stack = [_Stack([self.U[j][k] for j in self.U]) for k in range(3)] \
@@ -313,7 +368,8 @@ class _Evaluator:
                 continue
             for eid, fld, idx in p.targets:
                 if eid in by_id:
-                    by_id[eid] = _scaled(by_id[eid], fld, idx, float(t), p.anchor)
+                    by_id[eid] = _scaled(by_id[eid], fld, idx, float(t), p.anchor,
+                                         checked=False)
         if only is None:
             self._els_cache = (key[0], by_id)
         return by_id
@@ -369,8 +425,10 @@ class _Evaluator:
         degree 1 in (given the other factors): the current contribution of what it
         scales.  Hinge ``k kr``: those springs at the current geometry; body ``mass``:
         the body's mass block; body ``inertia``: its rotational part (the arm increments
-        and the other scalings of the tensor are linear in it; ``cm`` leaves the block
-        at the centre of mass unchanged)."""
+        and the other scalings of the tensor are linear in it; a body that a ``cm``
+        factor also moves is not homogeneous in its inertia factor and takes the
+        difference path).  A ``mass`` factor scales mass and inertia together, so the
+        parallel-axis terms of a ``cm`` factor scale with it."""
         cur = self.elements(np.exp(x))
         bodies = {eid: e for eid, e in cur.items() if not isinstance(e, Hinge)}
         dK, dM = Triplets(), Triplets()
@@ -399,15 +457,37 @@ class _Evaluator:
 
 @dataclass(frozen=True)
 class ShapeTarget:
-    """Mode ``mode`` (1-based) must carry at least ``min_fraction`` of its kinetic energy
-    in ``body`` along/about ``directions`` (``x y z rx ry rz``), e.g. waviness paper 3.3:
-    mode 12 = the fly-cutting head moving along z."""
+    """Test mode ``mode`` (1-based; its model mode is the one paired with it) must carry
+    at least ``min_fraction`` and at most ``max_fraction`` of its kinetic energy in
+    ``body`` along/about ``directions`` (``x y z rx ry rz``), e.g. waviness paper 3.3:
+    mode 12 = the fly-cutting head moving along z.  A penalty ``weight * (shortfall or
+    excess)`` steers the fit; the final model must meet the target (a constraint)."""
 
     mode: int
     body: int
     directions: tuple
-    min_fraction: float
+    min_fraction: float = 0.0
     weight: float = 1.0
+    max_fraction: float = 1.0
+
+    def __post_init__(self):
+        if not (0.0 <= self.min_fraction <= self.max_fraction <= 1.0):
+            raise ModelError(f"need 0 <= min_fraction <= max_fraction <= 1, got "
+                             f"{self.min_fraction}, {self.max_fraction}",
+                             element=f"shape target of mode {self.mode}",
+                             field="min_fraction")
+        if self.mode < 1:
+            raise ModelError(f"mode numbers start at 1, got {self.mode}",
+                             element=f"shape target of mode {self.mode}", field="mode")
+
+    def violation(self, q) -> float:
+        """``max(0, min - q) + max(0, q - max)`` (0 when met)."""
+        return max(0.0, self.min_fraction - q) + max(0.0, q - self.max_fraction)
+
+    def describe(self) -> str:
+        lim = [f">= {self.min_fraction:.0%}"] if self.min_fraction > 0 else []
+        lim += [f"<= {self.max_fraction:.0%}"] if self.max_fraction < 1 else []
+        return " and ".join(lim) or "any"
 
 
 def _shape_mask(labels, body, directions):
@@ -433,99 +513,92 @@ def mac(Va, Wa, Vb, Wb) -> np.ndarray:
     return num / np.outer(da, db)
 
 
-@dataclass
-class CalibrationResult:
-    """Outcome of :func:`calibrate`.
+#: realizability margins (:func:`mstmm.elements.realizability_margins`) of every body
+#: with ``bounds`` that a parameter touches, and the physical margin of every touched
+#: rigid body (:func:`physical_margin`: the triangle inequality of its principal
+#: moments), are kept >= min(REALIZABLE_FLOOR, half the prior's margin) by one-sided
+#: penalties: the centre of mass at least 1 % of the box's span inside it, the variance
+#: along each axis at most 99 % of the largest the box allows.  The fit raises the
+#: penalty weight until every margin is >= half its floor; the final model is built by
+#: the element constructors, which raise on anything unrealizable
+REALIZABLE_FLOOR = 1e-2
 
-    Attributes
-    ----------
-    theta : ndarray  fitted factors
-    frequencies_prior_hz, frequencies_hz : ndarray  paired model frequencies (n_test,)
-    test_hz : ndarray
-    pairing : ndarray  model mode index (0-based) paired with each test mode
-    mac_to_prior : ndarray  MAC of each paired mode with its prior shape
-    in_order : bool  the paired modes are the first n model modes in order
-    """
 
-    system: object
-    params: list
-    theta: np.ndarray
-    test_hz: np.ndarray
-    frequencies_prior_hz: np.ndarray
-    frequencies_hz: np.ndarray
-    pairing: np.ndarray
-    mac_to_prior: np.ndarray
-    in_order: bool
-    cost: float
-    nfev: int
-    regularisation: float
-    notes: list = field(default_factory=list)
-    evaluations: int = 0
-    jacobian_evaluations: int = 0
-    jacobian: str = "analytic"
+def physical_margin(inertia) -> float:
+    """``lambda_min(S) / (tr(I) / 2)`` of the second-moment tensor ``S = tr(I)/2 1 - I``
+    (``S = int (x - c)(x - c)^T dm``): >= 0 exactly when the principal moments satisfy
+    the triangle inequality ``I1 + I2 >= I3`` of a real body."""
+    J = np.asarray(inertia, dtype=float)
+    h = 0.5 * np.trace(J)
+    if h <= 0:
+        return -1.0
+    return float(np.linalg.eigvalsh(h * np.eye(3) - J).min() / h)
 
-    @property
-    def errors_pct(self) -> np.ndarray:
-        return 100 * (self.frequencies_hz - self.test_hz) / self.test_hz
 
-    @property
-    def max_error_pct(self) -> float:
-        return float(np.max(np.abs(self.errors_pct)))
-
-    @property
-    def rms_error_pct(self) -> float:
-        return float(np.sqrt(np.mean(self.errors_pct ** 2)))
-
-    def report(self) -> str:
-        """Plain-text report: parameters moved, frequencies before/after, pairing."""
-        lines = ["parameter                                  prior   fitted   change  bounds"]
-        for p, t in zip(self.params, self.theta):
-            flag = "  AT BOUND" if (t <= p.lower * 1.001 or t >= p.upper * 0.999) else ""
-            lines.append(f"{p.name[:40]:40s} {1.0:7.3f} {t:8.3f} {100 * (t - 1):+7.1f}%  "
-                         f"[{p.lower:g}, {p.upper:g}]{flag}")
-        e0 = 100 * (self.frequencies_prior_hz - self.test_hz) / self.test_hz
-        lines.append("")
-        lines.append(" n   test [Hz]  prior [Hz]  err %  fitted [Hz]  err %  MAC(prior)")
-        for i, (ft, f0, f1, m) in enumerate(zip(self.test_hz, self.frequencies_prior_hz,
-                                                self.frequencies_hz, self.mac_to_prior)):
-            lines.append(f"{i + 1:2d} {ft:11.2f} {f0:11.2f} {e0[i]:+6.2f} {f1:12.2f} "
-                         f"{self.errors_pct[i]:+6.2f}  {m:6.3f}")
-        lines.append(f"prior: max {np.max(np.abs(e0)):.2f} %, RMS {np.sqrt(np.mean(e0 ** 2)):.2f} %;"
-                     f" fitted: max {self.max_error_pct:.2f} %, RMS {self.rms_error_pct:.2f} %")
-        lines.append(f"paired in order: {self.in_order}; evaluations {self.nfev} "
-                     f"(eigen solves {self.evaluations}, {self.jacobian} Jacobian "
-                     f"x {self.jacobian_evaluations}); regularisation "
-                     f"{self.regularisation:g}")
-        lines += [f"note: {n}" for n in self.notes]
-        return "\n".join(lines)
+def _mode_numbers(values, name, n_max=None):
+    try:
+        out = [int(v) for v in values]
+    except (TypeError, ValueError):
+        raise ModelError(f"must be a list of mode numbers, got {values!r}",
+                         element="[calibration]", field=name) from None
+    if any(v < 1 for v in out) or (n_max is not None and any(v > n_max for v in out)):
+        raise ModelError(f"mode numbers are 1-based, got {out}", element="[calibration]",
+                         field=name)
+    if len(set(out)) != len(out):
+        raise ModelError(f"lists a mode twice: {out}", element="[calibration]", field=name)
+    return out
 
 
 @single_threaded
 def calibrate(system, params, test_hz, *, weights=None, regularisation: float = 1e-3,
               beam_elements: int = 10, extra_modes: int = 8, rounds: int = 4,
               max_nfev: int = 200, clear_above_hz: Optional[float] = None,
-              clear_weight: float = 1.0, shapes=(), jacobian: str = "analytic"
-              ) -> CalibrationResult:
-    """Fit parameter factors so the model's first modes match ``test_hz``.
+              clear_weight: float = 1.0, shapes=(), jacobian: str = "analytic",
+              pairing=None, unmeasured=(), identifiability_rtol: float = 1e-2,
+              allow_unidentified: bool = False, mac_exempt=None,
+              realizable_floor: float = REALIZABLE_FLOOR,
+              realizable_weight: float = 30.0) -> CalibrationResult:
+    """Fit parameter factors so the paired model modes match ``test_hz``.
 
     Parameters
     ----------
     params : sequence of Parameter
     test_hz : array_like, shape (n,)  [Hz]
-        Measured natural frequencies, ascending, paired in order at the prior.
+        Measured natural frequencies.
     weights : array_like, shape (n,), optional
+        Per test mode; 0 leaves a mode out of the fit (it stays paired and tracked:
+        what a held-out validation predicts).
     regularisation : float
         ``lambda`` of the Tikhonov term on ``ln theta``.
     extra_modes : int
-        Model modes beyond ``n`` considered when tracking (so a mode can leave the band).
+        Model modes beyond the highest paired (or unmeasured) one considered when
+        tracking (so a mode can leave the band).
     rounds : int
         Outer rounds; the MAC reference shapes are refreshed after each.
     shapes : sequence of ShapeTarget
-        Mode-shape targets, one-sided penalties ``weight * max(0, min - fraction)``.
+        Mode-shape targets (on test mode numbers): penalties in the fit, constraints on
+        the result.
     clear_above_hz : float, optional
-        Every model mode that is not paired must lie above this frequency (default:
-        3 % above the highest measured one): a one-sided penalty keeps unmeasured modes
-        out of the band, so the paired modes stay the first ``n`` in order.
+        Every model mode that is neither paired nor declared ``unmeasured`` must lie
+        above this frequency (default: 3 % above the highest measured one): a one-sided
+        penalty keeps such modes out of the band.
+    pairing : sequence of int, shape (n,), optional
+        For each test mode, the prior model's mode number (1-based, counted from 0 Hz
+        among the elastic modes); default ``1..n``.
+    unmeasured : sequence of int
+        Prior mode numbers that the test did not report: they may lie in the band (no
+        penalty); their frequencies are reported.
+    identifiability_rtol : float
+        Right singular vectors of the weighted sensitivity matrix with
+        ``sigma / sigma_max`` below this are poorly determined directions.
+    allow_unidentified : bool
+        Without it a poorly determined direction at the prior is refused (ModelError
+        naming the directions): the data cannot fit those parameters.
+    mac_exempt : dict, optional
+        Test mode number -> reason: modes exempt from the ``MAC >= 0.9`` constraint.
+    realizable_floor, realizable_weight : float
+        Floor and (initial) weight of the realizability penalties (see
+        ``REALIZABLE_FLOOR``).
     jacobian : {"analytic", "fd"}
         ``"analytic"``: eigenvalue sensitivities ``d lambda = phi^T (dK - lambda dM) phi``
         (mass-normalised ``phi``) and, for the shape targets, eigenvector sensitivities
@@ -533,121 +606,248 @@ def calibrate(system, params, test_hz, *, weights=None, regularisation: float = 
         the touched elements' own matrices.  ``"fd"``: forward differences of the
         residual (one eigen solve per parameter per Jacobian; kept for comparison).
 
+    Raises
+    ------
+    ModelError
+        Unidentified directions (see ``allow_unidentified``), bad pairing, or a result
+        whose bodies are not physical (the final model is built by the constructors).
+
     References
     ----------
     R. L. Fox, M. P. Kapoor, "Rates of change of eigenvalues and eigenvectors", AIAA J.
     6 (1968) 2426-2429 (eigenvalue sensitivity).  R. B. Nelson, "Simplified calculation
     of eigenvector derivatives", AIAA J. 14 (1976) 1201-1205.
     """
+    t_start = time.perf_counter()
     if jacobian not in ("analytic", "fd"):
         raise ValueError(f"jacobian must be 'analytic' or 'fd', got {jacobian!r}")
     params = list(params)
     test = np.asarray(test_hz, dtype=float)
     n = test.size
     w = np.ones(n) if weights is None else np.asarray(weights, dtype=float)
+    pair_no = list(range(1, n + 1)) if pairing is None else _mode_numbers(pairing, "pairing")
+    if len(pair_no) != n:
+        raise ModelError(f"pairs {len(pair_no)} modes, but {n} are measured",
+                         element="[calibration]", field="pairing")
+    unm_no = _mode_numbers(unmeasured, "unmeasured")
+    if set(unm_no) & set(pair_no):
+        raise ModelError(f"modes {sorted(set(unm_no) & set(pair_no))} are both paired and "
+                         "unmeasured", element="[calibration]", field="unmeasured")
+    mac_exempt = {int(k): str(v) for k, v in (mac_exempt or {}).items()}
+    for k in mac_exempt:
+        if not 1 <= k <= n:
+            raise ModelError(f"names test mode {k}; there are {n}", element="[calibration]",
+                             field="mac_exempt")
+    for t in shapes:
+        if t.mode > n:
+            raise ModelError(f"shape target on test mode {t.mode}; there are {n}",
+                             element=f"shape target of mode {t.mode}", field="mode")
+    pair = np.array(pair_no, dtype=int) - 1
+    unm = np.array(unm_no, dtype=int) - 1
+    n_track = int(max(pair_no + unm_no))             # modes 0..n_track-1 are tracked
+    nm = n_track + extra_modes
+    free = np.array([j for j in range(nm) if j not in set(pair) | set(unm)], dtype=int)
     f_clear = clear_above_hz if clear_above_hz is not None else 1.03 * test.max()
     lo = np.log([p.lower for p in params])
     hi = np.log([p.upper for p in params])
-    nm = n + extra_modes
     ev = _Evaluator(system, params, beam_elements, nm)
     s0 = _solution(ev.gm0, nm)
     f0, V0, W0, M0 = s0.f, s0.V, s0.W, s0.M_full
     masks = [_shape_mask(ev.labels, t.body, t.directions) for t in shapes]
-    if f0.size < n:
-        raise ValueError(f"the prior model has only {f0.size} modes; {n} measured")
-    ref = {"V": V0[:, :n], "W": W0[:, :n], "f": f0[:n]}
+    if f0.size < n_track:
+        raise ValueError(f"the prior model has only {f0.size} modes; mode {n_track} is "
+                         "paired or declared unmeasured")
+    bodies = [eid for eid in dict.fromkeys(eid for p in params for eid, _, _ in p.targets)
+              if isinstance(system.by_id[eid], RigidBody)
+              and (system.by_id[eid].bounds is not None or system.by_id[eid].kind == "rigid")]
+    bounded = [eid for eid in bodies if system.by_id[eid].bounds is not None]
+    names = [p.name for p in params]
     notes = []
 
-    def track(f, V, W, Mc):
-        """Hungarian assignment of the reference shapes to the current modes by MAC
-        (with frequency proximity as a tie-break)."""
-        M = mac(ref["V"], Mc @ ref["V"], V, W)   # one metric: the current mass (n, nm)
-        df = np.abs(f[None, :] - ref["f"][:, None]) / ref["f"][:, None]
-        rows, cols = linear_sum_assignment(-(M - 0.5 * np.minimum(df, 1.0)))
-        order = np.argsort(rows)
-        return cols[order], M[rows, cols][order]
-
-    fit = _Fit(ev, test, w, nm, f_clear, clear_weight, shapes, masks, regularisation)
+    fit = _Fit(ev, test, w, nm, f_clear, clear_weight, shapes, masks, regularisation,
+               pair=pair, free=free, bodies=bodies, floor=realizable_floor,
+               realize_weight=realizable_weight)
     residual, jac = fit.residual, fit.jac
+    idf0 = identifiability(fit.sensitivity(np.zeros(len(params))), names,
+                           identifiability_rtol)
+    if idf0.poor and not allow_unidentified:
+        raise ModelError(
+            f"the test frequencies cannot determine {len(idf0.poor)} parameter "
+            f"direction(s) at the prior (sigma/sigma_max < {identifiability_rtol:g}): "
+            + "; ".join(d.describe() for d in idf0.poor)
+            + ".  Fit fewer parameters (fix or merge those), or set [calibration] "
+              "allow_unidentified = true to let the regularisation hold them at the prior",
+            element="[calibration]", field="allow_unidentified")
 
     if jacobian == "analytic":
         ls_kw = dict(jac=jac)
     else:
         ls_kw = dict(diff_step=1e-3)           # forward differences of the residual
-    # start strictly inside the bounds: at a bound a finite-difference step is cut to
-    # ~1e-10 and the Jacobian becomes round-off (seen: entries ~1e8)
-    x = np.clip(np.zeros(len(params)), lo + 0.02, hi - 0.02)
-    nfev = njev = 0
-    for k in range(rounds):
+    ref = {"V": V0[:, :n_track], "W": W0[:, :n_track], "f": f0[:n_track]}
+
+    def track(f, V, W, Mc):
+        """Hungarian assignment of the reference shapes to the current modes by MAC
+        (with frequency proximity as a tie-break)."""
+        M = mac(ref["V"], Mc @ ref["V"], V, W)   # one metric: the current mass
+        df = np.abs(f[None, :] - ref["f"][:, None]) / ref["f"][:, None]
+        rows, cols = linear_sum_assignment(-(M - 0.5 * np.minimum(df, 1.0)))
+        order = np.argsort(rows)
+        return cols[order], M[rows, cols][order]
+
+    counts = {"nfev": 0, "njev": 0}
+    rejected = []
+
+    def one_round(x, label):
+        """One least-squares run from ``x``; the new point, or None when MAC tracking
+        finds that modes changed places."""
         # dogbox, Jacobian-scaled: several factors end on their bounds, along which the
-        # reflective trf crawled (2000+ evaluations to converge from the same start; it
-        # used to stop early on a noisy finite-difference Jacobian, 1 % off the minimum)
+        # reflective trf crawled (2000+ evaluations to converge from the same start)
         sol = least_squares(residual, x, bounds=(lo, hi), method="dogbox", x_scale="jac",
                             max_nfev=max_nfev, **ls_kw)
-        nfev += sol.nfev
-        njev += sol.njev or 0
-        moved = np.max(np.abs(sol.x - x)) if x.size else 0.0
+        counts["nfev"] += sol.nfev
+        counts["njev"] += sol.njev or 0
         st = ev.solve(sol.x)
-        f, V, W, Mc = st.f, st.V, st.W, st.M_full
-        idx, macs = track(f, V, W, Mc)
+        idx, _ = track(st.f, st.V, st.W, st.M_full)
         swaps = [(i, int(j)) for i, j in enumerate(idx) if i != j]
         # modes of a near-degenerate cluster (within 5 %) mix freely: MAC cannot order
         # them, so exchanges inside such a cluster are not swaps
         real = [(i, j) for i, j in swaps
-                if j >= n or abs(ref["f"][i] - ref["f"][j]) > 0.05 * ref["f"][i]]
+                if j >= n_track or abs(ref["f"][i] - ref["f"][j]) > 0.05 * ref["f"][i]]
         if real:
-            notes.append(f"round {k + 1}: MAC tracking found modes out of order "
+            notes.append(f"{label}: MAC tracking found modes out of order "
                          f"({[(i + 1, j + 1) for i, j in real]}); step rejected")
-            break
+            rejected.append(label)
+            return None
         if swaps:
-            notes.append(f"round {k + 1}: near-degenerate modes exchanged shapes "
+            notes.append(f"{label}: near-degenerate modes exchanged shapes "
                          f"({[(i + 1, j + 1) for i, j in swaps]}), accepted")
-        x = sol.x
-        ref = {"V": V[:, :n], "W": W[:, :n], "f": f[:n]}
+        ref.update(V=st.V[:, :n_track], W=st.W[:, :n_track], f=st.f[:n_track])
+        return sol.x
+
+    # start strictly inside the bounds: at a bound a finite-difference step is cut to
+    # ~1e-10 and the Jacobian becomes round-off (seen: entries ~1e8)
+    x = np.clip(np.zeros(len(params)), lo + 0.02, hi - 0.02)
+    for k in range(rounds):
+        new = one_round(x, f"round {k + 1}")
+        if new is None:
+            break
+        moved = np.max(np.abs(new - x)) if x.size else 0.0
+        x = new
         if moved < 1e-6:
             break
+    # a soft penalty leaves a little violation; stiffen it until every margin keeps at
+    # least half the floor
+    for k in range(4):
+        short = fit.margins(x) - 0.5 * fit.floor
+        if short.size == 0 or short.min() >= 0:
+            break
+        fit.realize_weight *= 10.0
+        notes.append(f"a realizability margin is {-short.min():.3g} below half its floor: "
+                     f"penalty weight raised to {fit.realize_weight:g}")
+        new = one_round(x, f"realizability round {k + 1}")
+        if new is None:
+            break
+        x = new
     st = ev.solve(x)
-    s = apply(system, params, np.exp(x))
+    try:
+        s = apply(system, params, np.exp(x))
+    except ModelError as err:
+        raise ModelError("the calibrated model is not physical: " + err.detail,
+                         element=err.element, field=err.field) from None
     f, V, W = st.f, st.V, st.W
-    idx = np.arange(n)
-    mac0 = np.array([mac(V0[:, [i]], W0[:, [i]], V[:, [i]], M0 @ V[:, [i]])[0, 0]
-                     for i in range(n)])             # in the prior's mass metric
-    in_order = bool((f.size == n or f[n] > f[n - 1]) and np.all(np.diff(f[:n]) >= 0))
+    mac0 = np.array([mac(V0[:, [j]], W0[:, [j]], V[:, [j]], M0 @ V[:, [j]])[0, 0]
+                     for j in pair])                 # in the prior's mass metric
+    constraints = []
     for t, mk in zip(shapes, masks):
-        fr = _fraction(V, W, t.mode - 1, mk)
-        ok = "met" if fr >= t.min_fraction else "NOT met"
-        notes.append(f"shape target mode {t.mode}: body {t.body} {'/'.join(t.directions)} "
-                     f"carries {fr:.0%} of the kinetic energy (target >= "
-                     f"{t.min_fraction:.0%}): {ok}")
+        fr = _fraction(V, W, int(pair[t.mode - 1]), mk)
+        met = t.violation(fr) == 0.0
+        msg = (f"shape target mode {t.mode}: body {t.body} {'/'.join(t.directions)} "
+               f"carries {fr:.0%} of the kinetic energy (target {t.describe()}): "
+               f"{'met' if met else 'NOT met'}")
+        notes.append(msg)
+        constraints.append({"kind": "shape", "mode": t.mode, "body": t.body,
+                            "directions": list(t.directions), "fraction": fr,
+                            "min_fraction": t.min_fraction, "max_fraction": t.max_fraction,
+                            "met": met, "message": msg})
     for i, m in enumerate(mac0):
+        exempt = mac_exempt.get(i + 1)
+        met = bool(m >= MAC_MIN) or exempt is not None
+        msg = (f"mode {i + 1}: MAC {m:.3f} with its prior shape (>= {MAC_MIN:g})"
+               + (f": exempt ({exempt})" if exempt is not None and m < MAC_MIN
+                  else (": met" if met else ": NOT met")))
+        constraints.append({"kind": "mac", "mode": i + 1, "mac": float(m), "min": MAC_MIN,
+                            "exempt": exempt, "met": met, "message": msg})
         if m < 0.5:
             notes.append(f"mode {i + 1} changed shape during the fit (MAC {m:.2f} with "
                          "its prior shape)")
+    margins = {eid: s.element(eid).realizability_margins() for eid in bounded}
+    for eid, mg in margins.items():
+        constraints.append({"kind": "realizable", "body": eid,
+                            "min_margin": float(mg.min()), "met": bool(mg.min() >= 0),
+                            "message": f"body {eid} realizable in its bounds (smallest "
+                                       f"margin {mg.min():.3g})"})
     cost = float(np.sum(residual(x) ** 2))
-    return CalibrationResult(s, params, np.exp(x), test, f0[:n], f[idx], idx, mac0,
-                             in_order, cost, nfev, regularisation, notes,
-                             evaluations=ev.evaluations, jacobian_evaluations=njev,
-                             jacobian=jacobian)
+    unm_rep = [{"mode": int(j) + 1, "prior_hz": float(f0[j]),
+                "frequency_hz": float(f[j]) if j < f.size else float("nan")} for j in unm]
+    return CalibrationResult(
+        s, params, np.exp(x), test, f0[pair], f[pair], pair, mac0, not rejected, cost,
+        counts["nfev"], regularisation, notes, evaluations=ev.evaluations,
+        jacobian_evaluations=counts["njev"], jacobian=jacobian, weights=w,
+        unmeasured=unm_rep, identifiability_prior=idf0,
+        identifiability=identifiability(fit.sensitivity(x), names, identifiability_rtol),
+        constraints=constraints, margins=margins,
+        elapsed_s=time.perf_counter() - t_start)
 
 
 class _Fit:
-    """Residual and Jacobian of the least-squares problem (see :func:`calibrate`)."""
+    """Residual and Jacobian of the least-squares problem (see :func:`calibrate`).
 
-    def __init__(self, ev, test, w, nm, f_clear, clear_weight, shapes, masks, reg):
+    Rows: paired frequencies, the band penalty of the free (unpaired, not unmeasured)
+    modes, shape targets, margins of the touched bodies (:meth:`margins`), regularisation.
+    """
+
+    H_MARGIN = 1e-6
+
+    def __init__(self, ev, test, w, nm, f_clear, clear_weight, shapes, masks, reg, *,
+                 pair=None, free=None, bodies=(), floor=REALIZABLE_FLOOR,
+                 realize_weight=30.0):
         self.ev, self.test, self.w, self.nm = ev, test, w, nm
         self.n = test.size
+        self.pair = np.arange(self.n) if pair is None else np.asarray(pair, dtype=int)
+        self.free = np.arange(self.n, nm) if free is None else np.asarray(free, dtype=int)
         self.f_clear, self.clear_weight = f_clear, clear_weight
         self.shapes, self.masks, self.reg = list(shapes), masks, reg
+        self.shape_idx = [int(self.pair[t.mode - 1]) for t in self.shapes]
+        self.bodies = list(bodies)
+        self.realize_weight = realize_weight
+        m0 = self.margins(np.zeros(len(ev.params)))
+        self.floor = np.minimum(floor, 0.5 * np.maximum(m0, 0.0))
+
+    def margins(self, x):
+        """Margins of the touched bodies at ``x``: per body with ``bounds`` its six
+        realizability margins, per rigid body its :func:`physical_margin`."""
+        if not self.bodies:
+            return np.zeros(0)
+        by = _applied(self.ev.system, self.ev.params, np.exp(x), ids=set(self.bodies))
+        out = []
+        for eid in self.bodies:
+            b = by[eid]
+            if b.bounds is not None:
+                out.append(realizability_margins(b.mass, b.cm, b.inertia, b.bounds))
+            if b.kind == "rigid":
+                out.append([physical_margin(b.inertia)])
+        return np.concatenate(out)
 
     def parts(self, sol):
-        n, nm, f = self.n, self.nm, sol.f
-        r = self.w * (f[:n] - self.test) / self.test
-        clear = self.clear_weight * np.maximum(0.0, (self.f_clear - f[n:]) / self.f_clear)
-        clear = np.concatenate([clear, np.zeros(max(0, nm - n - clear.size))])
-        fr = np.array([_fraction(sol.V, sol.W, t.mode - 1, mk)
-                       for t, mk in zip(self.shapes, self.masks)])
-        sh = np.array([t.weight * max(0.0, t.min_fraction - q)
-                       for t, q in zip(self.shapes, fr)])
+        f = sol.f
+        r = self.w * (f[self.pair] - self.test) / self.test
+        ff = np.full(self.free.size, np.inf)
+        have = self.free < f.size
+        ff[have] = f[self.free[have]]
+        clear = self.clear_weight * np.maximum(0.0, (self.f_clear - ff) / self.f_clear)
+        fr = np.array([_fraction(sol.V, sol.W, i, mk)
+                       for i, mk in zip(self.shape_idx, self.masks)])
+        sh = np.array([t.weight * t.violation(q) for t, q in zip(self.shapes, fr)])
         return r, clear, fr, sh
 
     def residual(self, x):
@@ -655,18 +855,11 @@ class _Fit:
         # functions of the parameters, so the Jacobian is well defined even where modes
         # are nearly degenerate); MAC tracking between rounds checks that no mode swapped
         r, clear, _, sh = self.parts(self.ev.solve(x))
-        return np.concatenate([r, clear, sh, np.sqrt(self.reg) * np.asarray(x)])
+        mg = self.realize_weight * np.maximum(0.0, self.floor - self.margins(x))
+        return np.concatenate([r, clear, sh, mg, np.sqrt(self.reg) * np.asarray(x)])
 
-    def jac(self, x):
-        sol = self.ev.solve(x)
-        n, nm, f = self.n, self.nm, sol.f
-        m = min(nm, f.size)
-        _, _, fr, _ = self.parts(sol)
+    def _dlam(self, x, sol, m):
         npar = len(self.ev.params)
-        dlam = np.zeros((m, npar))
-        active = [i for i, t in enumerate(self.shapes) if fr[i] < t.min_fraction]
-        bord = {i: _Bordered(sol, self.shapes[i].mode - 1) for i in active}
-        dsh = np.zeros((len(self.shapes), npar))
         phi = sol.phi_i[:, :m]
         dKp = np.zeros((npar,) + phi.shape)
         dMp = np.zeros_like(dKp)
@@ -674,17 +867,47 @@ class _Fit:
             dKp[j], dMp[j] = self.ev.dproducts(x, j, sol.gm, phi)
         dlam = (np.einsum("im,jim->mj", phi, dKp)
                 - sol.lam[:m, None] * np.einsum("im,jim->mj", phi, dMp))
-        for i in active:
-            dsh[i] = -self.shapes[i].weight * bord[i].dfraction(
-                dKp[:, :, self.shapes[i].mode - 1], dMp[:, :, self.shapes[i].mode - 1],
-                dlam[self.shapes[i].mode - 1], self.masks[i])
+        return dlam, dKp, dMp
+
+    def sensitivity(self, x):
+        """Weighted frequency sensitivity ``d r_i / d ln theta_j``, shape (n, p)."""
+        sol = self.ev.solve(x)
+        m = min(self.nm, sol.f.size)
+        dlam, _, _ = self._dlam(x, sol, m)
+        df = dlam / (8.0 * np.pi ** 2 * np.maximum(sol.f[:m], 1e-300))[:, None]
+        return self.w[:, None] / self.test[:, None] * df[self.pair]
+
+    def jac(self, x):
+        sol = self.ev.solve(x)
+        f = sol.f
+        m = min(self.nm, f.size)
+        _, _, fr, _ = self.parts(sol)
+        npar = len(self.ev.params)
+        dlam, dKp, dMp = self._dlam(x, sol, m)
+        dsh = np.zeros((len(self.shapes), npar))
+        for i, t in enumerate(self.shapes):
+            sign = -1.0 if fr[i] < t.min_fraction else (1.0 if fr[i] > t.max_fraction
+                                                        else 0.0)
+            if sign == 0.0:
+                continue
+            k = self.shape_idx[i]
+            dsh[i] = sign * t.weight * _Bordered(sol, k).dfraction(
+                dKp[:, :, k], dMp[:, :, k], dlam[k], self.masks[i])
         # f = sqrt(lambda) / (2 pi): df = dlambda / (8 pi^2 f)
         df = dlam / (8.0 * np.pi ** 2 * np.maximum(f[:m], 1e-300))[:, None]
-        dclear = np.zeros((nm - n, npar))
-        on = np.flatnonzero(f[n:m] < self.f_clear)
-        dclear[on] = -self.clear_weight / self.f_clear * df[n:m][on]
-        return np.vstack([self.w[:, None] / self.test[:, None] * df[:n], dclear, dsh,
-                          np.sqrt(self.reg) * np.eye(npar)])
+        dclear = np.zeros((self.free.size, npar))
+        for r, j in enumerate(self.free):
+            if j < m and f[j] < self.f_clear:
+                dclear[r] = -self.clear_weight / self.f_clear * df[j]
+        dmg = np.zeros((0, npar))
+        if self.bodies:
+            m0 = self.margins(x)
+            dm = np.column_stack([
+                (self.margins(x + self.H_MARGIN * e) - self.margins(x - self.H_MARGIN * e))
+                / (2 * self.H_MARGIN) for e in np.eye(npar)])
+            dmg = -self.realize_weight * dm * (m0 < self.floor)[:, None]
+        return np.vstack([self.w[:, None] / self.test[:, None] * df[self.pair], dclear, dsh,
+                          dmg, np.sqrt(self.reg) * np.eye(npar)])
 
 
 class _Bordered:
@@ -724,118 +947,12 @@ class _Bordered:
         return (dke[mask].sum(0) * b - a * dke.sum(0)) / b ** 2
 
 
-def load_spec(path):
-    """Read a calibration spec (TOML): ``[calibration]`` and ``[[parameter]]`` tables.
-
-    ::
-
-        [calibration]
-        prior = "ufcmt_prior.toml"     # relative to the spec file
-        regularisation = 1e-3
-        [[parameter]]
-        name = "foundation isolation, vertical"
-        targets = [[44, "k", 2]]       # [element, field, index] (index omitted: all)
-        lower = 0.3
-        upper = 3.0
-        note = "why uncertain; why these bounds"
-    """
-    path = Path(path)
-    try:
-        doc = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as err:
-        raise ModelError(f"TOML syntax error: {err}", source=str(path)) from None
-    cal = doc.get("calibration", {})
-    params = []
-    for i, t in enumerate(doc.get("parameter", [])):
-        where = f"parameter '{t.get('name', i)}'"
-        try:
-            targets = tuple((int(tt[0]), str(tt[1]), int(tt[2]) if len(tt) > 2 else None)
-                            for tt in t["targets"])
-            anchor = tuple(float(a) for a in t["anchor"]) if "anchor" in t else None
-            params.append(Parameter(str(t["name"]), targets, float(t.get("lower", 0.2)),
-                                    float(t.get("upper", 5.0)), str(t.get("note", "")),
-                                    anchor))
-        except (KeyError, TypeError, ValueError, IndexError) as err:
-            raise ModelError(f"bad parameter entry ({err})", element=where,
-                             source=str(path)) from None
-    shapes = []
-    for i, t in enumerate(doc.get("shape", [])):
-        try:
-            shapes.append(ShapeTarget(int(t["mode"]), int(t["body"]),
-                                      tuple(str(d) for d in t["directions"]),
-                                      float(t["min_fraction"]), float(t.get("weight", 1.0))))
-        except (KeyError, TypeError, ValueError) as err:
-            raise ModelError(f"bad shape entry ({err})", element=f"shape {i + 1}",
-                             source=str(path)) from None
-    try:
-        mode_weights = {int(k): float(v) for k, v in cal.get("mode_weights", {}).items()}
-    except (TypeError, ValueError, AttributeError) as err:
-        raise ModelError(f"mode_weights must map mode numbers to weights ({err})",
-                         element="[calibration]", field="mode_weights",
-                         source=str(path)) from None
-    prior = cal.get("prior")
-    return {"prior": (path.parent / prior) if prior else None, "shapes": shapes,
-            "regularisation": float(cal.get("regularisation", 1e-3)),
-            "beam_elements": int(cal.get("beam_elements", 10)),
-            "mode_weights": mode_weights,
-            "params": params}
+_SPEC_API = ("load_spec", "calibrate_spec", "write_calibrated")
 
 
-def calibrate_spec(spec_path, prior_path=None):
-    """Run the calibration a spec file describes (what ``ufcmt calibrate`` does).
-
-    The measured frequencies are the prior's ``[[reference_mode]]`` entries; the spec's
-    ``mode_weights`` table (mode number -> weight) weights them.  Returns
-    ``(CalibrationResult, prior_path)``.
-    """
-    from mstmm.modelfile import load_model
-    spec = load_spec(spec_path)
-    prior_path = prior_path or spec["prior"]
-    if prior_path is None:
-        raise ModelError("no prior model: give one in [calibration] prior or --prior",
-                         source=str(spec_path), field="prior")
-    prior = load_model(prior_path)
-    test = [r["frequency_hz"] for r in prior.references.get("modes", [])]
-    if not test:
-        raise ModelError("no [[reference_mode]] entries to calibrate against",
-                         source=str(prior_path), field="reference_mode")
-    weights = np.ones(len(test))
-    for n, w in spec["mode_weights"].items():
-        if not 1 <= n <= len(test):
-            raise ModelError(f"mode_weights names mode {n}, but the prior has {len(test)} "
-                             "reference modes", source=str(spec_path), field="mode_weights")
-        weights[n - 1] = w
-    res = calibrate(prior, spec["params"], test, weights=weights,
-                    regularisation=spec["regularisation"],
-                    beam_elements=spec["beam_elements"], shapes=spec["shapes"])
-    return res, prior_path
-
-
-def write_calibrated(result: CalibrationResult, path, *, prior_path=None, spec_path=None):
-    """Write the calibrated model with every changed parameter's provenance in its note."""
-    from mstmm.modelfile import dump_model
-    by_id = dict(result.system.by_id)
-    for p, t in zip(result.params, result.theta):
-        for eid, fld, idx in p.targets:
-            el = by_id[eid]
-            comp = f"{fld}[{idx}]" if idx is not None else fld
-            tag = (f" | calibrated ({p.name}): {comp} x {t:.4f} against the modal test "
-                   f"(waviness paper Table 3)")
-            by_id[eid] = dataclasses.replace(el, note=(el.note + tag).strip(" |"))
-    prior_desc = result.system.description
-    desc = (f"Calibrated to the modal test (waviness paper Table 3; max |error| "
-            f"{result.max_error_pct:.2f} %, RMS {result.rms_error_pct:.2f} %) by ufcmt "
-            f"calibrate from the prior" + (f": {prior_desc}" if prior_desc else ""))
-    system = result.system.replace(elements=tuple(by_id[e.id] for e in result.system.elements),
-                                   description=desc)
-    header = "\n".join([
-        "UFCMT model calibrated to the modal test of the waviness paper (Table 3).",
-        f"Generated by: ufcmt calibrate --prior {prior_path} --spec {spec_path} -o {path}",
-        "Do not edit by hand: edit the prior or the spec and regenerate.",
-        f"Fit (global formulation inside the fit): max |error| {result.max_error_pct:.2f} %, "
-        f"RMS {result.rms_error_pct:.2f} %, paired in order: {result.in_order}",
-    ] + [f"  {p.name}: x {t:.4f}" for p, t in zip(result.params, result.theta)])
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    dump_model(system, path, header=header)
-    return path
+def __getattr__(name):
+    # the spec-file layer lives in mstmm.calib_spec (which imports this module)
+    if name in _SPEC_API:
+        from mstmm import calib_spec
+        return getattr(calib_spec, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

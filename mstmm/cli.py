@@ -262,24 +262,41 @@ def _cmd_modes(args):
 
 
 # -------------------------------------------------------------------- calibrate
+EXIT_CONSTRAINTS = 3             # calibrate: the fit misses a constraint (nothing written)
+
+
 def _cmd_calibrate(args):
-    from mstmm.calibrate import calibrate_spec, write_calibrated
     from mstmm.modelfile import package_file
     spec_path = args.spec or package_file("ufcmt_calibration.toml")
+    if args.cross_validate:
+        from mstmm.crossval import cross_validate
+        if args.workers < 1:
+            raise UsageError(f"--workers must be >= 1, got {args.workers}")
+        cv = cross_validate(spec_path, args.prior, workers=args.workers)
+        if args.json:
+            print(json_document({"spec": str(spec_path), **cv.to_dict()}))
+        else:
+            print(cv.report())
+        return 0
+    from mstmm.calibrate import calibrate_spec, write_calibrated
     res, prior_path = calibrate_spec(spec_path, args.prior)
-    out = write_calibrated(res, args.output, prior_path=prior_path, spec_path=spec_path)
+    failed = res.constraints_failed
+    out = None
+    if not failed:
+        out = write_calibrated(res, args.output, prior_path=prior_path, spec_path=spec_path)
     if args.json:
-        print(json_document({
-            "output": str(out), "in_order": res.in_order, "max_error_pct": res.max_error_pct,
-            "rms_error_pct": res.rms_error_pct,
-            "parameters": [{"name": p.name, "factor": float(t), "lower": p.lower,
-                            "upper": p.upper} for p, t in zip(res.params, res.theta)],
-            "frequencies_hz": res.frequencies_hz.tolist(), "test_hz": res.test_hz.tolist(),
-            "units": {"max_error_pct": "%", "rms_error_pct": "%", "frequencies_hz": "Hz",
-                      "test_hz": "Hz", "factor": "1", "lower": "1", "upper": "1"}}))
+        print(json_document({"output": None if out is None else str(out),
+                             "spec": str(spec_path), **res.to_dict()}))
     else:
         print(res.report())
-        print(f"wrote {out}")
+        if out is not None:
+            print(f"wrote {out}")
+    if failed:
+        for m in failed:
+            print(f"ufcmt calibrate: constraint not met: {m}", file=sys.stderr)
+        print(f"ufcmt calibrate: {len(failed)} constraint(s) not met; nothing written to "
+              f"{args.output}", file=sys.stderr)
+        return EXIT_CONSTRAINTS
     return 0
 
 
@@ -509,11 +526,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.set_defaults(func=_cmd_modes)
 
-    p = sub.add_parser("calibrate", help="fit uncertain parameters to the modal test")
+    p = sub.add_parser(
+        "calibrate", help="fit uncertain parameters to the modal test",
+        description="Fit the spec's parameters to the prior's reference modes.  The shape "
+                    "targets, MAC >= 0.9 with the prior (unless the spec's mac_exempt "
+                    "names the mode) and the bodies' realizability are constraints: when "
+                    f"one is missed the report says which, nothing is written to -o and "
+                    f"the exit status is {EXIT_CONSTRAINTS}.  A spec whose parameters the "
+                    "frequencies cannot determine is refused (status 2) unless it sets "
+                    "allow_unidentified = true.")
     p.add_argument("--prior", help="prior model (default: the spec's)")
     p.add_argument("--spec", help="calibration spec TOML (default: the bundled one)")
     p.add_argument("-o", "--output", default="out/ufcmt_calibrated.toml",
-                   help="calibrated model file to write")
+                   help="calibrated model file to write (only when every constraint is met)")
+    p.add_argument("--cross-validate", action="store_true",
+                   help="leave-one-mode-out study instead: for each test mode, calibrate "
+                        "without it and predict it; held-out and in-sample errors (writes "
+                        "no model)")
+    p.add_argument("--workers", type=int, default=2,
+                   help="local processes for --cross-validate")
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.set_defaults(func=_cmd_calibrate)
 

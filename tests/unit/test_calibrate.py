@@ -59,17 +59,53 @@ def test_apply_scales_the_named_fields_only():
 
 
 def test_cm_and_inertia_parameters():
-    # cm: the offset from the anchor is scaled (0.1 m above z = 0 -> 0.25 m), the inertia
-    # about the centre of mass is kept; inertia: the tensor only, at constant mass
+    # cm: the offset from the anchor is scaled (0.1 m above z = 0 -> 0.12 m) and the mass
+    # is redistributed, not moved: the second moments about the anchor stay, so the
+    # inertia about the new centre of mass drops by the parallel-axis terms,
+    # I_xx' = 1 + 10 (0.1^2 - 0.12^2) = 0.956 (I_zz: r on the z axis, no change);
+    # inertia: the tensor only, at constant mass
     cm = Parameter("depth", ((1, "cm", 2),), 0.5, 3.0, anchor=(0.0, 0.0, 0.0))
     gy = Parameter("gyration", ((2, "inertia", None),), 0.5, 2.0)
-    s = apply(_chain(), [cm, gy], [2.5, 0.5])
-    np.testing.assert_allclose(s.element(1).cm, [0, 0, 0.25])
-    np.testing.assert_allclose(np.diag(s.element(1).inertia), [1, 1, 1])
+    s = apply(_chain(), [cm, gy], [1.2, 0.5])
+    np.testing.assert_allclose(s.element(1).cm, [0, 0, 0.12])
+    np.testing.assert_allclose(np.diag(s.element(1).inertia), [0.956, 0.956, 1.0],
+                               rtol=1e-12)
     assert s.element(2).mass == 5.0
     np.testing.assert_allclose(np.diag(s.element(2).inertia), [0.5] * 3)
     with pytest.raises(ModelError, match="anchor"):
         Parameter("depth", ((1, "cm", 2),), 0.5, 3.0)
+
+
+def test_cm_keeps_the_second_moments_about_the_anchor():
+    # off-axis anchor and a full tensor: J_A = I_cm + m (|r|^2 1 - r r^T) is invariant
+    from mstmm.calibrate import _point_inertia
+    b = RigidBody(1, mass=7.0, cm=[0.03, -0.02, 0.25],
+                  inertia=[[0.9, 0.05, -0.02], [0.05, 1.1, 0.03], [-0.02, 0.03, 0.7]])
+    s0 = System((b, Hinge(10, (1, "ground"), at=[0, 0, 0], k=[1e6] * 3, kr=[1e5] * 3)))
+    anchor = np.array([0.01, 0.02, 0.3])
+    for idx, t in ((2, 1.6), (0, 0.4), (1, 2.5)):
+        s = apply(s0, [Parameter("c", ((1, "cm", idx),), 0.2, 3.0, anchor=tuple(anchor))],
+                  [t])
+        b1 = s.element(1)
+        r0, r1 = b.cm - anchor, b1.cm - anchor
+        assert r1[idx] == pytest.approx(t * r0[idx])
+        np.testing.assert_allclose(
+            b1.inertia + b1.mass * _point_inertia(r1), b.inertia + b.mass * _point_inertia(r0),
+            rtol=0, atol=1e-14)
+        assert b1.mass == b.mass
+
+
+def test_cm_moving_mass_about_the_pivot_changes_no_frequency():
+    # a body on a torsion spring about z at the anchor: its inertia about the pivot is
+    # what the frequency sees, and a cm factor keeps it -- so the frequency does not
+    # move (the old "teleported" cm raised J_zz by m (r'^2 - r^2), 22 % here)
+    box = None
+    body = RigidBody(1, mass=10.0, cm=[0.1, 0, 0], inertia=[0.03, 0.05, 0.05], bounds=box)
+    s0 = System((body, Hinge(10, (1, "ground"), at=[0, 0, 0], k=[INF] * 3,
+                             kr=[INF, INF, 100.0])))
+    s1 = apply(s0, [Parameter("arm", ((1, "cm", 0),), 0.5, 2.0, anchor=(0, 0, 0))], [1.1])
+    f0, f1 = _freqs(s0)[0], _freqs(s1)[0]
+    assert f1 == pytest.approx(f0, rel=1e-10)
 
 
 def test_mode_weights_shift_the_compromise():
