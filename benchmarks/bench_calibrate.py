@@ -17,7 +17,16 @@ finite-difference Jacobian), optimiser iterations, the cost, the fit (max and RM
 vs Table 3) and the largest frequency difference of the 18 paired modes from the new
 fit; then the speed-up and the difference of the new fit from the bundled model.
 
-Run: ``python benchmarks/bench_calibrate.py [--baseline REV] [--skip-old]``.  Not a test.
+With ``--cross-validate`` it then times the leave-one-mode-out study
+(:func:`mstmm.crossval.cross_validate`: the full fit and one fit per test mode) on
+``--workers`` local processes (default 2) and prints its held-out and in-sample errors.
+
+``--spec`` takes another spec (default: the bundled one); ``--allow-unidentified``
+fits a spec whose parameters the frequencies do not all determine (the calibration
+refuses it otherwise).  The old implementation ignores the spec keys it does not know.
+
+Run: ``python benchmarks/bench_calibrate.py [--baseline REV] [--skip-old] [--skip-fd]
+[--spec S] [--allow-unidentified] [--cross-validate [--workers N]]``.  Not a test.
 """
 
 from __future__ import annotations
@@ -35,6 +44,7 @@ from pathlib import Path
 import numpy as np
 import scipy
 
+from mstmm import calib_spec
 from mstmm import calibrate as cal
 from mstmm.global_form import GlobalModel
 from mstmm.modelfile import load_model, package_file
@@ -63,14 +73,16 @@ def load_old(rev):
     return mod
 
 
-def run(label, module, **kw):
-    orig = module.calibrate
+def run(label, module, allow=False, **kw):
+    # the new code's spec layer (mstmm.calib_spec) calls calibrate: wrap it there
+    owner = calib_spec if module is cal else module
+    orig = owner.calibrate
     count = {"n": 0}
     if module is cal:
         def wrapped(*a, **k):
             k.update(kw)
             return orig(*a, **k)
-        module.calibrate = wrapped
+        owner.calibrate = wrapped
     else:
         # the old code has no evaluation counter: count its model builds
         gm_cls = module.GlobalModel
@@ -82,10 +94,13 @@ def run(label, module, **kw):
         module.GlobalModel = Counting
     try:
         t = time.perf_counter()
-        res, _ = module.calibrate_spec(SPEC)
+        if module is cal:
+            res, _ = calib_spec.calibrate_spec(SPEC, allow_unidentified=allow or None)
+        else:
+            res, _ = module.calibrate_spec(SPEC)
         dt = time.perf_counter() - t
     finally:
-        module.calibrate = orig
+        owner.calibrate = orig
         if module is not cal:
             module.GlobalModel = gm_cls
     evals = getattr(res, "evaluations", 0) or count["n"]
@@ -95,12 +110,45 @@ def run(label, module, **kw):
     return res, dt
 
 
+def run_cross_validation(spec, workers, allow):
+    """Time the leave-one-mode-out study; a spec with allow_unidentified added when
+    asked (a temporary copy next to nothing: the prior path is made absolute)."""
+    from mstmm.crossval import cross_validate
+    path = Path(spec)
+    if allow:
+        text = path.read_text()
+        spec_doc = calib_spec.load_spec(path)
+        text = text.replace("[calibration]", "[calibration]\nallow_unidentified = true", 1)
+        if spec_doc["prior"] is not None:
+            rel = next(line for line in text.splitlines()
+                       if line.strip().startswith("prior"))
+            text = text.replace(rel, f'prior = "{spec_doc["prior"].resolve()}"', 1)
+        tmp = Path(tempfile.mkdtemp(prefix="bench_cv_")) / "spec.toml"
+        tmp.write_text(text)
+        path = tmp
+    cv = cross_validate(path, workers=workers)
+    d = cv.to_dict()
+    print(f"cross-validation: {len(cv.folds) + 1} calibrations on {cv.workers} processes "
+          f"in {cv.wall_s:.1f} s wall (fits {min(f['elapsed_s'] for f in cv.folds):.1f}-"
+          f"{max(f['elapsed_s'] for f in cv.folds):.1f} s each)")
+    print(f"  in-sample: max {d['in_sample']['max_pct']:.2f} %, RMS "
+          f"{d['in_sample']['rms_pct']:.2f} %; held-out: max {d['held_out']['max_pct']:.2f} %,"
+          f" RMS {d['held_out']['rms_pct']:.2f} %")
+    print("  held-out per mode [%]: " + " ".join(f"{e:+.2f}" for e in cv.held_out_pct))
+
+
 def main(argv=None):
+    global SPEC
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--baseline", default="fee6c72", help="git revision of the old code")
     ap.add_argument("--skip-old", action="store_true")
     ap.add_argument("--skip-fd", action="store_true")
+    ap.add_argument("--spec", default=str(SPEC), help="calibration spec")
+    ap.add_argument("--allow-unidentified", action="store_true")
+    ap.add_argument("--cross-validate", action="store_true")
+    ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args(argv)
+    SPEC = Path(args.spec)
     print(f"machine: {platform.node()} {platform.machine()} cpus={os.cpu_count()} "
           f"python={platform.python_version()} numpy={np.__version__} "
           f"scipy={scipy.__version__}")
@@ -110,8 +158,8 @@ def main(argv=None):
         if old is not None:
             rows["old"] = run(f"old ({args.baseline})", old)
     if not args.skip_fd:
-        rows["fd"] = run('new, jacobian="fd"', cal, jacobian="fd")
-    rows["new"] = run("new (analytic)", cal)
+        rows["fd"] = run('new, jacobian="fd"', cal, args.allow_unidentified, jacobian="fd")
+    rows["new"] = run("new (analytic)", cal, args.allow_unidentified)
     new, t_new = rows["new"]
     print()
     for key, (res, dt) in rows.items():
@@ -126,6 +174,9 @@ def main(argv=None):
     print(f"new fit vs the bundled mstmm/models/ufcmt.toml: first {k} frequencies differ "
           f"by up to {np.max(np.abs(f_n[:k] / f_b[:k] - 1)):.2e} (relative)")
     print(f"new fit: in order {new.in_order}; notes: {new.notes}")
+    print(f"constraints not met: {new.constraints_failed}")
+    if args.cross_validate:
+        run_cross_validation(SPEC, args.workers, args.allow_unidentified)
 
 
 if __name__ == "__main__":
