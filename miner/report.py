@@ -1,0 +1,170 @@
+"""Plots and the HTML report of the miner studies (mstmm.report)."""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from .params import DATA_DIR
+from .simulate import CHANNELS, CHANNEL_UNITS
+
+
+def thesis_reference() -> dict:
+    """miner/data/thesis_reference.toml (Tables 1-4, the conclusions of each study)."""
+    return tomllib.loads((DATA_DIR / "thesis_reference.toml").read_text())
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def del_figure(records, study, title):
+    """Equivalent fatigue load per combination in x, y and z (thesis Figs. 16-32)."""
+    plt = _plt()
+    fig, axes = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True)
+    case = np.array([r["case"] for r in records])
+    for ax, ch in zip(axes, ("Fx", "Fy", "Fz")):
+        y = np.array([r[f"DEL_{ch}"] for r in records]) / 1e3
+        ax.plot(case, y, ".-", lw=0.5, ms=3)
+        ax.set_ylabel(f"DEL {ch} [kN]")
+        ax.grid(alpha=0.3)
+    axes[0].set_title(f"Study {study}: {title} - equivalent fatigue load per combination")
+    axes[-1].set_xlabel("combination (case number)")
+    fig.tight_layout()
+    return fig
+
+
+def psd_figure(series: dict, fs: float, modes: dict):
+    """Welch PSDs of the total forces of the extreme cases, eigenfrequencies marked."""
+    from scipy.signal import welch
+    plt = _plt()
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    for k, ch in enumerate(("Fx", "Fy", "Fz")):
+        ax = axes[k]
+        for label, y in series.items():
+            f, P = welch(y[:, k] - y[:, k].mean(), fs=fs, nperseg=min(len(y), 2048))
+            ax.semilogy(f, P, label=label)
+        for label, fm in modes.items():
+            for x in fm:
+                ax.axvline(x, color="0.6", lw=0.6, ls=":")
+        ax.set_ylabel(f"PSD {ch} [N^2/Hz]")
+        ax.set_xlim(0, 40)
+        ax.grid(alpha=0.3)
+    axes[0].legend()
+    axes[0].set_title("Welch PSD of the total cutter forces (dotted: eigenfrequencies)")
+    axes[-1].set_xlabel("frequency [Hz]")
+    fig.tight_layout()
+    return fig
+
+
+def effects_figure(effects: dict, study: int):
+    plt = _plt()
+    names = list(next(iter(effects.values())).keys())
+    fig, ax = plt.subplots(figsize=(9, 4))
+    w = 0.8 / len(names)
+    x = np.arange(len(CHANNELS))
+    for j, n in enumerate(names):
+        ax.bar(x + j * w, [100 * effects[ch].get(n, 0) for ch in CHANNELS], w, label=n)
+    ax.set_xticks(x + 0.4 - w / 2, CHANNELS)
+    ax.set_ylabel("main effect high - low [% of mean DEL]")
+    ax.axhline(0, color="k", lw=0.5)
+    ax.legend(ncol=6, fontsize=8)
+    ax.set_title(f"Study {study}: which parameter drives which load")
+    fig.tight_layout()
+    return fig
+
+
+def dominant(effects: dict) -> dict:
+    """Channel -> (parameter with the largest |main effect|, signed effect)."""
+    out = {}
+    for ch, eff in effects.items():
+        if eff:
+            n = max(eff, key=lambda k: abs(eff[k]))
+            out[ch] = (n, eff[n])
+    return out
+
+
+def study_report(study, records, effects, extremes, out: Path, *, model_path=None,
+                 elapsed_s=0.0, sweep=None):
+    """Write the PNGs and ``study{N}.html``; return (list of PNG paths, report path)."""
+    from mstmm.report import Report
+    from .modal import modes
+    from .studies import STUDY_TABLES, STUDY_TITLES, _run_one, case_params
+    title = STUDY_TITLES[study]
+    ref = thesis_reference()
+    figs = []
+    rep = Report(f"Mobile miner 22H - parametric study {study}", subtitle=title)
+    s = rep.section("Equivalent fatigue loads per combination")
+    f = del_figure(records, study, title)
+    p = out / f"study{study}_del.png"; f.savefig(p, dpi=110); figs.append(p)
+    s.figure(f, f"DEL (m = 3, 1 Hz equivalent) of Fx, Fy, Fz for {len(records)} combinations")
+    s.text(f"{len(records)} combinations, table {out / f'study{study}.csv'}; "
+           f"{len(sweep.computed) if sweep else '?'} computed in this run, "
+           f"{len(sweep.skipped) if sweep else '?'} taken from the table; {elapsed_s:.1f} s.")
+    s = rep.section("Which parameters drive which loads")
+    if all(effects.values()):
+        f = effects_figure(effects, study)
+        p = out / f"study{study}_effects.png"; f.savefig(p, dpi=110); figs.append(p)
+        s.figure(f, "main effect of each parameter (mean DEL at its high level minus at its low level)")
+        rows = [(ch, n, 100 * e) for ch, (n, e) in dominant(effects).items()]
+        s.table(["load", "dominant parameter", "effect [% of mean DEL]"], rows,
+                caption="ours: the parameter with the largest main effect on each DEL")
+    else:
+        s.text("Too few combinations to separate the parameters' effects (every parameter "
+               "needs its low and high level).")
+    s.text("Thesis: " + ref["conclusions"][f"study{study}"])
+    s = rep.section("Extreme cases: PSDs and eigenfrequencies")
+    series, fm, rows = {}, {}, []
+    fs = None
+    for label, case_no in (("max DEL Fy", extremes["max_Fy"]), ("min DEL Fy", extremes["min_Fy"])):
+        case = next(r for r in records if r["case"] == case_no)
+        par, res = _run_one({k: v for k, v in case.items() if k == "study" or k.startswith("f_")}
+                            | {"case": case_no}, model_path)
+        series[f"case {case_no} ({label})"] = res.loads[0, :, :3]
+        fs = 1.0 / (res.t[1] - res.t[0])
+        fr = modes(par).frequencies_hz
+        fm[label] = fr
+        rows.append([f"case {case_no} ({label})"] + [float(x) for x in fr])
+    for n in STUDY_TABLES[study]:
+        t = next(tb for tb in ref["table"] if tb["n"] == n)
+        rows.append([f"thesis Table {n} (its case {t['case']})"] + list(map(float, t["frequencies_hz"])))
+    f = psd_figure(series, fs, fm)
+    p = out / f"study{study}_psd.png"; f.savefig(p, dpi=110); figs.append(p)
+    s.figure(f, "Welch PSD (scipy.signal.welch, 2048-point Hann segments) of the total forces")
+    s.table(["case", "mode 1 [Hz]", "mode 2", "mode 3", "mode 4", "mode 5", "mode 6"], rows,
+            caption="undamped eigenfrequencies of the extreme cases beside the thesis's tables "
+                    "(the thesis's case numbers follow its own, unpublished order)")
+    rep.setting("Wöhler exponent", 3.0)
+    rep.setting("reference cycles", "record duration x 1 Hz")
+    rep.setting("integrator", "fixed-step RK4, dt from the model file (2 ms)")
+    path = rep.write(out / f"study{study}.html")
+    return figs, path
+
+
+def simulation_figure(res):
+    plt = _plt()
+    fig, axes = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
+    t = res.t
+    axes[0].plot(t, 1e3 * res.penetration_cutter0[0])
+    axes[0].set_ylabel("pen. cutter 1 [mm]")
+    for ch in ("Fx", "Fy", "Fz"):
+        axes[1].plot(t, res.channel(ch)[0] / 1e3, label=ch)
+    axes[1].set_ylabel("force [kN]"); axes[1].legend(ncol=3)
+    for ch in ("Mx", "My", "Mz"):
+        axes[2].plot(t, res.channel(ch)[0] / 1e3, label=ch)
+    axes[2].set_ylabel("moment [kN m]"); axes[2].legend(ncol=3)
+    for ch in ("Mswing", "Mtilt"):
+        axes[3].plot(t, res.channel(ch)[0] / 1e3, label=ch)
+    axes[3].set_ylabel("boom moment [kN m]"); axes[3].legend(ncol=2)
+    axes[-1].set_xlabel("time [s]")
+    axes[0].set_title("Reference case: cutter-wheel loads (transient dropped)")
+    for a in axes:
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
