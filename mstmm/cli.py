@@ -277,6 +277,11 @@ def _cmd_calibrate(args):
             print(json_document({"spec": str(spec_path), **cv.to_dict()}))
         else:
             print(cv.report())
+        if cv.in_sample_constraints_failed:
+            for m in cv.in_sample_constraints_failed:
+                print(f"ufcmt calibrate: constraint not met (full fit): {m}",
+                      file=sys.stderr)
+            return EXIT_CONSTRAINTS
         return 0
     from mstmm.calibrate import calibrate_spec, write_calibrated
     res, prior_path = calibrate_spec(spec_path, args.prior)
@@ -542,7 +547,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cross-validate", action="store_true",
                    help="leave-one-mode-out study instead: for each test mode, calibrate "
                         "without it and predict it; held-out and in-sample errors (writes "
-                        "no model)")
+                        f"no model; status {EXIT_CONSTRAINTS} when the full fit misses a "
+                        "constraint)")
     p.add_argument("--workers", type=int, default=2,
                    help="local processes for --cross-validate")
     p.add_argument("--json", action="store_true", help="print one JSON document")

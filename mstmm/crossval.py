@@ -48,6 +48,7 @@ class CrossValidation:
         Per left-out mode: ``mode``, ``theta`` (fitted factors), ``unidentified``
         (poorly determined directions at the prior without that mode),
         ``constraints_failed``, ``elapsed_s``.
+    in_sample_constraints_failed : list of str  constraints the full fit misses
     wall_s : float  wall time of all fits [s]
     workers : int
     """
@@ -59,12 +60,14 @@ class CrossValidation:
     folds: list = field(default_factory=list)
     parameters: list = field(default_factory=list)
     in_sample_theta: np.ndarray = None
+    in_sample_constraints_failed: list = field(default_factory=list)
     wall_s: float = 0.0
     workers: int = 1
 
     def to_dict(self) -> dict:
         """The JSON document of ``ufcmt calibrate --cross-validate --json``."""
-        return {"in_sample": _stats(self.in_sample_pct),
+        return {"in_sample": {**_stats(self.in_sample_pct),
+                              "constraints_failed": list(self.in_sample_constraints_failed)},
                 "held_out": {**_stats(self.held_out_pct),
                              "predicted_hz": self.held_out_hz.tolist()},
                 "test_hz": self.test_hz.tolist(),
@@ -86,6 +89,8 @@ class CrossValidation:
                      f"held-out: max {out['max_pct']:.2f} %, RMS {out['rms_pct']:.2f} %")
         lines.append(f"{len(self.folds) + 1} calibrations on {self.workers} process(es) in "
                      f"{self.wall_s:.1f} s")
+        lines += [f"in-sample constraint not met: {m}"
+                  for m in self.in_sample_constraints_failed]
         for f in self.folds:
             if f["unidentified"]:
                 lines.append(f"note: without mode {f['mode']}, {f['unidentified']} "
@@ -163,4 +168,5 @@ def cross_validate(spec_path, prior_path=None, *, workers: int = 2,
         for k in ("frequencies_hz", "errors_pct", "test_hz", "names"):
             f.pop(k)
     return CrossValidation(test, np.asarray(full["errors_pct"]), held, held_hz, folds,
-                           full["names"], np.asarray(full["theta"]), wall, workers)
+                           full["names"], np.asarray(full["theta"]),
+                           full["constraints_failed"], wall, workers)

@@ -130,6 +130,7 @@ def test_cross_validate_json(case):
         assert len(doc[part]["errors_pct"]) == 5
         assert doc[part]["max_pct"] < 1e-2 and doc[part]["rms_pct"] <= doc[part]["max_pct"]
     assert doc["workers"] == 2 and doc["wall_s"] > 0
+    assert doc["in_sample"]["constraints_failed"] == []
     assert [f["mode"] for f in doc["folds"]] == [1, 2, 3, 4, 5]
     assert all(f["theta"][0] == pytest.approx(1 / 1.2, rel=1e-4) for f in doc["folds"])
     assert not (tmp / "out").exists()
@@ -154,3 +155,17 @@ def test_cross_validation_predicts_worse_than_it_fits(tmp_path):
     assert d["in_sample"]["rms_pct"] > 1.0
     assert d["held_out"]["rms_pct"] > d["in_sample"]["rms_pct"]
     assert "held-out" in cv.report()
+
+
+def test_cross_validate_exits_3_when_the_full_fit_misses_a_constraint(case):
+    tmp, spec = case
+    s = spec().read_text() + ('\n[[shape]]\nmode = 1\nbody = 5\ndirections = ["z"]\n'
+                              'min_fraction = 0.99\nweight = 1e-3\n')
+    (tmp / "spec.toml").write_text(s)
+    rc, stdout, stderr = _run(["calibrate", "--spec", str(tmp / "spec.toml"),
+                               "--cross-validate", "--json", "--workers", "1"])
+    assert rc == EXIT_CONSTRAINTS
+    doc = json.loads(stdout)
+    (m,) = doc["in_sample"]["constraints_failed"]
+    assert "shape target mode 1" in m and "shape target mode 1" in stderr
+    assert doc["workers"] == 1 and len(doc["held_out"]["errors_pct"]) == 5
