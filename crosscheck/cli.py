@@ -36,7 +36,7 @@ def _cmd(args):
     from crosscheck.run import Options, check_model, steps_for
 
     opts = Options(fmax_hz=args.fmax, meshes=tuple(args.meshes),
-                   time_responses=False, reductions=False)
+                   time_responses=not args.no_time, reductions=not args.no_reductions)
     paths = _paths(args)
     checks = []
     with tqdm(total=len(paths) * steps_for(opts), desc="crosscheck", file=sys.stderr,

@@ -127,6 +127,37 @@ CASES = {
         "min diagonal MAC at the sample points (subspace MAC for repeated modes) [-]",
         0.95, "issue 10 target: the same mode shapes (MAC 1 is identical shapes)",
         sense="min"),
+    "time_force": Case(
+        "time_force", "exudyn-fmu",
+        "normalised RMS difference of the output after the first revolution, "
+        "cutting-force pulse train [-]",
+        0.02, "issue 10 target (2 %) between every pair of engines; the engines differ by "
+        "the modes kept (FMU/MSTMM/control: up to 2 kHz with the static residual; exudyn "
+        "all), the beam mesh and the generalised-alpha step"),
+    "time_ground": Case(
+        "time_ground", "exudyn-fmu",
+        "normalised RMS difference of the output after the first revolution, "
+        "ground-acceleration record [-]",
+        0.02, "issue 10 target (2 %) between every pair of engines, as for the force"),
+    "frf_full": Case(
+        "frf_full", "control",
+        "max channel error of the full modal state space (python-control) against the "
+        "MSTMM direct FRF, displacement outputs, 0-1.5 kHz [-]",
+        0.01, "the FMU's model (modes up to its cut-off and the static residual) must "
+        "reproduce the direct solution; acceleration outputs are reported, not judged: "
+        "their missing residual -omega^2 R u is the known limit of docs/fmu.md"),
+    "balred_order": Case(
+        "balred_order", "control",
+        "FRF error of balanced truncation (control.balred) at the smallest order that "
+        "meets the tolerance, against the MSTMM direct FRF, displacement outputs [-]",
+        0.02, "the reduction tolerance of issue 10's study (2 %, the time-response "
+        "target); fails when no order below the full one meets it"),
+    "modal_order": Case(
+        "modal_order", "control",
+        "FRF error of modal truncation with static correction (control.modred matchdc) "
+        "at the smallest number of modes that meets the tolerance, against the MSTMM "
+        "direct FRF, displacement outputs [-]",
+        0.02, "as balred_order; this order sets the recommended FMU f_max"),
 }
 
 

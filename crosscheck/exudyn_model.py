@@ -189,7 +189,8 @@ def _hinge_damping(h: Hinge, settings: ExudynSettings):
     return np.asarray(h.c, float), np.asarray(h.cr, float)
 
 
-def build_exudyn_model(system, settings: Optional[ExudynSettings] = None) -> ExudynModel:
+def build_exudyn_model(system, settings: Optional[ExudynSettings] = None, *,
+                       assemble: bool = True) -> ExudynModel:
     """Generate and assemble the exudyn model of ``system`` (see the module docstring).
 
     Parameters
@@ -197,6 +198,9 @@ def build_exudyn_model(system, settings: Optional[ExudynSettings] = None) -> Exu
     system : mstmm.System
         A parsed model file (``mstmm.modelfile.load_model``).
     settings : ExudynSettings, optional
+    assemble : bool
+        ``False`` leaves the system unassembled (to add loads and sensors first; call
+        ``model.mbs.Assemble()`` then).
 
     Returns
     -------
@@ -237,9 +241,10 @@ def build_exudyn_model(system, settings: Optional[ExudynSettings] = None) -> Exu
     for h in system.hinges:
         _add_hinge(model, h, eii)
 
-    mbs.Assemble()
-    model.n_ode2 = mbs.systemData.ODE2Size()
-    model.n_ae = mbs.systemData.AEsize()
+    if assemble:
+        mbs.Assemble()
+        model.n_ode2 = mbs.systemData.ODE2Size()
+        model.n_ae = mbs.systemData.AEsize()
     model.build_s = time.perf_counter() - t0
     return model
 

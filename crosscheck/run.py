@@ -27,8 +27,8 @@ class Options:
 
     fmax_hz: float = 1200.0
     meshes: tuple = (4, 8, 16, 32, 64, 128)
-    time_responses: bool = False     # on once crosscheck.timeresp lands
-    reductions: bool = False         # on once crosscheck.reductions lands
+    time_responses: bool = True
+    reductions: bool = True
     time_options: Optional[object] = None
     reduction_options: Optional[object] = None
 
@@ -102,7 +102,7 @@ def check_model(path, options: Optional[Options] = None, progress=None) -> Model
     if options.reductions:
         from crosscheck.reductions import reduction_study, reduction_verdicts
         t0 = time.perf_counter()
-        check.reduction = reduction_study(system, options.reduction_options)
+        check.reduction = reduction_study(system, options.reduction_options, check.model)
         check.timings["reduction_s"] = time.perf_counter() - t0
         if check.reduction.skipped:
             check.notes.append(f"reductions: {check.reduction.skipped}")
