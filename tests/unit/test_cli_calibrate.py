@@ -169,3 +169,25 @@ def test_cross_validate_exits_3_when_the_full_fit_misses_a_constraint(case):
     (m,) = doc["in_sample"]["constraints_failed"]
     assert "shape target mode 1" in m and "shape target mode 1" in stderr
     assert doc["workers"] == 1 and len(doc["held_out"]["errors_pct"]) == 5
+
+
+def test_parallel_folds_equal_serial_ones(tmp_path):
+    # the pool must not mix up the folds: 2 processes give bit-identical results to 1
+    # (every fit is deterministic, single-threaded BLAS); the prior is off by a
+    # different factor per spring so each fold's fit differs
+    from mstmm.crossval import cross_validate
+    text = CHAIN.read_text()
+    for f in ("1.3e5", "0.9e5", "1.1e5", "1.0e5", "0.8e5"):
+        text = text.replace("k = [1.0e8, 1.0e8, 1.0e5]", f"k = [1.0e8, 1.0e8, {f}X]", 1)
+    (tmp_path / "prior.toml").write_text(text.replace("X]", "]"))
+    spec = tmp_path / "spec.toml"
+    spec.write_text('[calibration]\nprior = "prior.toml"\nregularisation = 1e-6\n'
+                    'beam_elements = 2\n[[parameter]]\nname = "k1"\ntargets = [[11, "k", 2]]\n'
+                    'lower = 0.5\nupper = 2.0\n[[parameter]]\nname = "k5"\n'
+                    'targets = [[15, "k", 2]]\nlower = 0.5\nupper = 2.0\n')
+    a = cross_validate(spec, workers=1)
+    b = cross_validate(spec, workers=2)
+    assert a.workers == 1 and b.workers == 2
+    assert a.held_out_pct.tolist() == b.held_out_pct.tolist()
+    assert [f["theta"] for f in a.folds] == [f["theta"] for f in b.folds]
+    assert len({tuple(f["theta"]) for f in a.folds}) == 5      # five different fits
