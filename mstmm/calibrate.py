@@ -83,6 +83,11 @@ class Parameter:
         Bounds of the factor.
     anchor : (3,) array_like, optional  [m]
         Reference point of ``cm`` targets, in global coordinates.
+    regularise : bool
+        Whether the Tikhonov term pulls the factor toward 1.  False for a parameter whose
+        prior value is only a start value (set near a measured frequency, not from
+        geometry, material data or the papers): pulling toward it would fit the test
+        twice.
     """
 
     name: str
@@ -91,6 +96,7 @@ class Parameter:
     upper: float = 5.0
     note: str = ""
     anchor: Optional[tuple] = None
+    regularise: bool = True
 
     def __post_init__(self):
         if not (0 < self.lower <= 1.0 <= self.upper):
@@ -455,22 +461,35 @@ class _Evaluator:
         return dK, dM
 
 
+#: the fit's shape penalties aim this far (in kinetic-energy fraction) inside each target,
+#: since a penalty only approaches its limit; the verdict uses the target itself
+SHAPE_MARGIN = 0.01
+
+
 @dataclass(frozen=True)
 class ShapeTarget:
     """Test mode ``mode`` (1-based; its model mode is the one paired with it) must carry
     at least ``min_fraction`` and at most ``max_fraction`` of its kinetic energy in
     ``body`` along/about ``directions`` (``x y z rx ry rz``), e.g. waviness paper 3.3:
-    mode 12 = the fly-cutting head moving along z.  A penalty ``weight * (shortfall or
-    excess)`` steers the fit; the final model must meet the target (a constraint)."""
+    mode 12 = the fly-cutting head moving along z.  ``body`` is an element id or a tuple
+    of them (rigid bodies and beams: a beam counts with all its nodes), e.g. the whole
+    head (hub and arms).  A penalty ``weight * (shortfall or excess)`` steers the fit;
+    the final model must meet the target (a constraint)."""
 
     mode: int
-    body: int
+    body: object
     directions: tuple
     min_fraction: float = 0.0
     weight: float = 1.0
     max_fraction: float = 1.0
 
     def __post_init__(self):
+        ids = (self.body,) if isinstance(self.body, (int, np.integer)) else tuple(self.body)
+        if not ids or not all(isinstance(b, (int, np.integer)) for b in ids):
+            raise ModelError(f"must be an element id or a list of them, got {self.body!r}",
+                             element=f"shape target of mode {self.mode}", field="body")
+        object.__setattr__(self, "body", int(ids[0]) if len(ids) == 1 else
+                           tuple(int(b) for b in ids))
         if not (0.0 <= self.min_fraction <= self.max_fraction <= 1.0):
             raise ModelError(f"need 0 <= min_fraction <= max_fraction <= 1, got "
                              f"{self.min_fraction}, {self.max_fraction}",
@@ -480,9 +499,12 @@ class ShapeTarget:
             raise ModelError(f"mode numbers start at 1, got {self.mode}",
                              element=f"shape target of mode {self.mode}", field="mode")
 
-    def violation(self, q) -> float:
-        """``max(0, min - q) + max(0, q - max)`` (0 when met)."""
-        return max(0.0, self.min_fraction - q) + max(0.0, q - self.max_fraction)
+    def violation(self, q, margin: float = 0.0) -> float:
+        """``max(0, min - q) + max(0, q - max)`` (0 when met); the fit's penalty aims
+        ``margin`` inside the limits, so that the target is met, not just approached."""
+        lo = min(self.min_fraction + margin, 1.0) if self.min_fraction > 0 else 0.0
+        hi = max(self.max_fraction - margin, 0.0) if self.max_fraction < 1 else 1.0
+        return max(0.0, lo - q) + max(0.0, q - hi)
 
     def describe(self) -> str:
         lim = [f">= {self.min_fraction:.0%}"] if self.min_fraction > 0 else []
@@ -491,12 +513,15 @@ class ShapeTarget:
 
 
 def _shape_mask(labels, body, directions):
+    """DOFs of ``body`` (an id or a tuple of ids; a beam with all its nodes) along
+    ``directions``; labels are ``body <id> <dof>`` or ``beam <id> node <k> <dof>``."""
+    ids = {body} if isinstance(body, (int, np.integer)) else set(body)
     mask = np.zeros(len(labels), bool)
     for i, lab in enumerate(labels):
         parts = lab.split()
-        if len(parts) == 3 and parts[0] == "body" and int(parts[1]) == body \
-                and _DOF_DIRS.get(parts[2]) in directions:
-            mask[i] = True
+        if (len(parts) == 3 and parts[0] == "body") or (len(parts) == 5 and parts[0] == "beam"):
+            if int(parts[1]) in ids and _DOF_DIRS.get(parts[-1]) in directions:
+                mask[i] = True
     return mask
 
 
@@ -683,7 +708,6 @@ def calibrate(system, params, test_hz, *, weights=None, regularisation: float = 
         ls_kw = dict(jac=jac)
     else:
         ls_kw = dict(diff_step=1e-3)           # forward differences of the residual
-    ref = {"V": V0[:, :n_track], "W": W0[:, :n_track], "f": f0[:n_track]}
 
     def track(f, V, W, Mc):
         """Hungarian assignment of the reference shapes to the current modes by MAC
@@ -696,10 +720,16 @@ def calibrate(system, params, test_hz, *, weights=None, regularisation: float = 
 
     counts = {"nfev": 0, "njev": 0}
     rejected = []
+    state = {"pair": pair.copy(), "unm": unm.copy(), "unm0": unm.copy(), "repaired": 0}
+    # tracked: every solved mode, so that a paired or unmeasured mode can move past others
+    n_track = min(nm, f0.size)
+    ref = {"V": V0[:, :n_track], "W": W0[:, :n_track], "f": f0[:n_track]}
 
     def one_round(x, label):
         """One least-squares run from ``x``; the new point, or None when MAC tracking
-        finds that modes changed places."""
+        cannot follow the modes.  When modes changed places, the pairing follows the
+        shapes: each test mode (and each unmeasured mode) stays with the model mode whose
+        shape continues its own, and the next round fits with that pairing."""
         # dogbox, Jacobian-scaled: several factors end on their bounds, along which the
         # reflective trf crawled (2000+ evaluations to converge from the same start)
         sol = least_squares(residual, x, bounds=(lo, hi), method="dogbox", x_scale="jac",
@@ -713,27 +743,41 @@ def calibrate(system, params, test_hz, *, weights=None, regularisation: float = 
         # them, so exchanges inside such a cluster are not swaps
         real = [(i, j) for i, j in swaps
                 if j >= n_track or abs(ref["f"][i] - ref["f"][j]) > 0.05 * ref["f"][i]]
-        if real:
-            notes.append(f"{label}: MAC tracking found modes out of order "
-                         f"({[(i + 1, j + 1) for i, j in real]}); step rejected")
-            rejected.append(label)
-            return None
         if swaps:
-            notes.append(f"{label}: near-degenerate modes exchanged shapes "
-                         f"({[(i + 1, j + 1) for i, j in swaps]}), accepted")
+            new_pair, new_unm = idx[state["pair"]], idx[state["unm"]]
+            if np.any(new_pair >= nm) or np.any(new_unm >= nm):
+                notes.append(f"{label}: MAC tracking found modes out of order "
+                             f"({[(i + 1, j + 1) for i, j in real]}) and a tracked mode "
+                             "left the solved range; step rejected")
+                rejected.append(label)
+                return None
+            moved_modes = [(i + 1, int(a) + 1, int(b) + 1) for i, (a, b)
+                           in enumerate(zip(state["pair"], new_pair)) if a != b]
+            kind = ("modes changed places" if real else
+                    "near-degenerate modes (within 5 %) exchanged shapes")
+            if moved_modes:
+                notes.append(f"{label}: {kind}; the pairing follows the shapes "
+                             f"(test mode: model mode before -> after) {moved_modes}")
+            state["pair"], state["unm"] = new_pair, new_unm
+            fit.set_pairing(new_pair, np.array([j for j in range(nm) if j not in
+                                                set(new_pair) | set(new_unm)], dtype=int))
+            state["repaired"] += bool(moved_modes)
         ref.update(V=st.V[:, :n_track], W=st.W[:, :n_track], f=st.f[:n_track])
         return sol.x
 
     # start strictly inside the bounds: at a bound a finite-difference step is cut to
     # ~1e-10 and the Jacobian becomes round-off (seen: entries ~1e8)
     x = np.clip(np.zeros(len(params)), lo + 0.02, hi - 0.02)
-    for k in range(rounds):
+    k = 0
+    while k < rounds + state["repaired"] and k < rounds + 8:
+        repaired = state["repaired"]
         new = one_round(x, f"round {k + 1}")
+        k += 1
         if new is None:
             break
         moved = np.max(np.abs(new - x)) if x.size else 0.0
         x = new
-        if moved < 1e-6:
+        if moved < 1e-6 and state["repaired"] == repaired:
             break
     # a soft penalty leaves a little violation; stiffen it until every margin keeps at
     # least half the floor
@@ -748,6 +792,20 @@ def calibrate(system, params, test_hz, *, weights=None, regularisation: float = 
         if new is None:
             break
         x = new
+    # the shape targets are constraints: a soft penalty that leaves one missed is
+    # stiffened (x10, up to three times) and the fit re-run from where it stopped
+    for k in range(3):
+        _, _, fr, _ = fit.parts(ev.solve(x))
+        missed = [i for i, (t, q) in enumerate(zip(shapes, fr)) if t.violation(q) > 0]
+        if not missed:
+            break
+        fit.shape_gain[missed] *= 10.0
+        notes.append(f"shape target(s) of mode(s) {[shapes[i].mode for i in missed]} missed: "
+                     f"penalty weight raised to x{fit.shape_gain[missed].max():g}")
+        new = one_round(x, f"shape round {k + 1}")
+        if new is None:
+            break
+        x = new
     st = ev.solve(x)
     try:
         s = apply(system, params, np.exp(x))
@@ -755,17 +813,21 @@ def calibrate(system, params, test_hz, *, weights=None, regularisation: float = 
         raise ModelError("the calibrated model is not physical: " + err.detail,
                          element=err.element, field=err.field) from None
     f, V, W = st.f, st.V, st.W
-    mac0 = np.array([mac(V0[:, [j]], W0[:, [j]], V[:, [j]], M0 @ V[:, [j]])[0, 0]
-                     for j in pair])                 # in the prior's mass metric
+    pair0, pair, unm = pair, state["pair"], state["unm"]
+    mac0 = np.array([mac(V0[:, [j0]], W0[:, [j0]], V[:, [j]], M0 @ V[:, [j]])[0, 0]
+                     for j0, j in zip(pair0, pair)])   # in the prior's mass metric
     constraints = []
     for t, mk in zip(shapes, masks):
         fr = _fraction(V, W, int(pair[t.mode - 1]), mk)
         met = t.violation(fr) == 0.0
-        msg = (f"shape target mode {t.mode}: body {t.body} {'/'.join(t.directions)} "
+        who = (f"body {t.body}" if isinstance(t.body, int)
+               else "bodies " + "+".join(str(b) for b in t.body))
+        msg = (f"shape target mode {t.mode}: {who} {'/'.join(t.directions)} "
                f"carries {fr:.0%} of the kinetic energy (target {t.describe()}): "
                f"{'met' if met else 'NOT met'}")
         notes.append(msg)
-        constraints.append({"kind": "shape", "mode": t.mode, "body": t.body,
+        constraints.append({"kind": "shape", "mode": t.mode,
+                            "body": t.body if isinstance(t.body, int) else list(t.body),
                             "directions": list(t.directions), "fraction": fr,
                             "min_fraction": t.min_fraction, "max_fraction": t.max_fraction,
                             "met": met, "message": msg})
@@ -787,10 +849,11 @@ def calibrate(system, params, test_hz, *, weights=None, regularisation: float = 
                             "message": f"body {eid} realizable in its bounds (smallest "
                                        f"margin {mg.min():.3g})"})
     cost = float(np.sum(residual(x) ** 2))
-    unm_rep = [{"mode": int(j) + 1, "prior_hz": float(f0[j]),
-                "frequency_hz": float(f[j]) if j < f.size else float("nan")} for j in unm]
+    unm_rep = [{"mode": int(j) + 1, "prior_mode": int(j0) + 1, "prior_hz": float(f0[j0]),
+                "frequency_hz": float(f[j]) if j < f.size else float("nan")}
+               for j0, j in zip(state["unm0"], unm)]
     return CalibrationResult(
-        s, params, np.exp(x), test, f0[pair], f[pair], pair, mac0, not rejected, cost,
+        s, params, np.exp(x), test, f0[pair0], f[pair], pair, mac0, not rejected, cost,
         counts["nfev"], regularisation, notes, evaluations=ev.evaluations,
         jacobian_evaluations=counts["njev"], jacobian=jacobian, weights=w,
         unmeasured=unm_rep, identifiability_prior=idf0,
@@ -817,11 +880,23 @@ class _Fit:
         self.free = np.arange(self.n, nm) if free is None else np.asarray(free, dtype=int)
         self.f_clear, self.clear_weight = f_clear, clear_weight
         self.shapes, self.masks, self.reg = list(shapes), masks, reg
+        # Tikhonov rows: sqrt(lambda) for a regularised factor, 0 for a start value
+        self.reg_rows = np.sqrt(reg) * np.array([1.0 if p.regularise else 0.0
+                                                 for p in ev.params])
+        # multiplies each target's weight: raised while a target is still missed
+        self.shape_gain = np.ones(len(self.shapes))
         self.shape_idx = [int(self.pair[t.mode - 1]) for t in self.shapes]
         self.bodies = list(bodies)
         self.realize_weight = realize_weight
         m0 = self.margins(np.zeros(len(ev.params)))
         self.floor = np.minimum(floor, 0.5 * np.maximum(m0, 0.0))
+
+    def set_pairing(self, pair, free):
+        """Model mode (0-based) of each test mode, and the free modes kept above the band
+        (after MAC tracking found that modes changed places)."""
+        self.pair = np.asarray(pair, dtype=int)
+        self.free = np.asarray(free, dtype=int)
+        self.shape_idx = [int(self.pair[t.mode - 1]) for t in self.shapes]
 
     def margins(self, x):
         """Margins of the touched bodies at ``x``: per body with ``bounds`` its six
@@ -847,7 +922,8 @@ class _Fit:
         clear = self.clear_weight * np.maximum(0.0, (self.f_clear - ff) / self.f_clear)
         fr = np.array([_fraction(sol.V, sol.W, i, mk)
                        for i, mk in zip(self.shape_idx, self.masks)])
-        sh = np.array([t.weight * t.violation(q) for t, q in zip(self.shapes, fr)])
+        sh = np.array([g * t.weight * t.violation(q, SHAPE_MARGIN)
+                       for g, t, q in zip(self.shape_gain, self.shapes, fr)])
         return r, clear, fr, sh
 
     def residual(self, x):
@@ -856,7 +932,7 @@ class _Fit:
         # are nearly degenerate); MAC tracking between rounds checks that no mode swapped
         r, clear, _, sh = self.parts(self.ev.solve(x))
         mg = self.realize_weight * np.maximum(0.0, self.floor - self.margins(x))
-        return np.concatenate([r, clear, sh, mg, np.sqrt(self.reg) * np.asarray(x)])
+        return np.concatenate([r, clear, sh, mg, self.reg_rows * np.asarray(x)])
 
     def _dlam(self, x, sol, m):
         npar = len(self.ev.params)
@@ -886,12 +962,13 @@ class _Fit:
         dlam, dKp, dMp = self._dlam(x, sol, m)
         dsh = np.zeros((len(self.shapes), npar))
         for i, t in enumerate(self.shapes):
-            sign = -1.0 if fr[i] < t.min_fraction else (1.0 if fr[i] > t.max_fraction
-                                                        else 0.0)
+            lo_, hi_ = ((t.min_fraction + SHAPE_MARGIN) if t.min_fraction > 0 else 0.0,
+                        (t.max_fraction - SHAPE_MARGIN) if t.max_fraction < 1 else 1.0)
+            sign = -1.0 if fr[i] < lo_ else (1.0 if fr[i] > hi_ else 0.0)
             if sign == 0.0:
                 continue
             k = self.shape_idx[i]
-            dsh[i] = sign * t.weight * _Bordered(sol, k).dfraction(
+            dsh[i] = sign * self.shape_gain[i] * t.weight * _Bordered(sol, k).dfraction(
                 dKp[:, :, k], dMp[:, :, k], dlam[k], self.masks[i])
         # f = sqrt(lambda) / (2 pi): df = dlambda / (8 pi^2 f)
         df = dlam / (8.0 * np.pi ** 2 * np.maximum(f[:m], 1e-300))[:, None]
@@ -907,7 +984,7 @@ class _Fit:
                 / (2 * self.H_MARGIN) for e in np.eye(npar)])
             dmg = -self.realize_weight * dm * (m0 < self.floor)[:, None]
         return np.vstack([self.w[:, None] / self.test[:, None] * df[self.pair], dclear, dsh,
-                          dmg, np.sqrt(self.reg) * np.eye(npar)])
+                          dmg, np.diag(self.reg_rows)])
 
 
 class _Bordered:
