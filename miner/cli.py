@@ -138,6 +138,7 @@ def _cmd_study(args):
            "skipped": res.skipped, "table": str(res.table),
            "report": str(res.report) if res.report else None,
            "figures": [str(f) for f in res.figures], "elapsed_s": res.elapsed_s,
+           "cpu_s": res.cpu_s,
            "extremes": res.extremes,
            "dominant": {ch: {"parameter": n, "effect": e} for ch, (n, e) in dominant(res.effects).items()}}
     if args.json:

@@ -91,11 +91,11 @@ def dominant(effects: dict) -> dict:
 
 
 def study_report(study, records, effects, extremes, out: Path, *, model_path=None,
-                 elapsed_s=0.0, sweep=None):
+                 elapsed_s=0.0, sweep=None, t_end=None):
     """Write the PNGs and ``study{N}.html``; return (list of PNG paths, report path)."""
     from mstmm.report import Report
     from .modal import modes
-    from .studies import STUDY_TABLES, STUDY_TITLES, _run_one, case_params
+    from .studies import STUDY_TABLES, STUDY_TITLES, run_histories
     title = STUDY_TITLES[study]
     ref = thesis_reference()
     figs = []
@@ -121,13 +121,13 @@ def study_report(study, records, effects, extremes, out: Path, *, model_path=Non
     s.text("Thesis: " + ref["conclusions"][f"study{study}"])
     s = rep.section("Extreme cases: PSDs and eigenfrequencies")
     series, fm, rows = {}, {}, []
-    fs = None
-    for label, case_no in (("max DEL Fy", extremes["max_Fy"]), ("min DEL Fy", extremes["min_Fy"])):
-        case = next(r for r in records if r["case"] == case_no)
-        par, res = _run_one({k: v for k, v in case.items() if k == "study" or k.startswith("f_")}
-                            | {"case": case_no}, model_path)
-        series[f"case {case_no} ({label})"] = res.loads[0, :, :3]
-        fs = 1.0 / (res.t[1] - res.t[0])
+    picks = (("max DEL Fy", extremes["max_Fy"]), ("min DEL Fy", extremes["min_Fy"]))
+    cases = [{k: v for k, v in next(r for r in records if r["case"] == n).items()
+              if k in ("case", "study") or k.startswith("f_")} for _, n in picks]
+    pars, res = run_histories(cases, model_path, t_end)
+    fs = 1.0 / (res.t[1] - res.t[0])
+    for j, ((label, case_no), par) in enumerate(zip(picks, pars)):
+        series[f"case {case_no} ({label})"] = res.loads[j, :, :3]
         fr = modes(par).frequencies_hz
         fm[label] = fr
         rows.append([f"case {case_no} ({label})"] + [float(x) for x in fr])

@@ -203,7 +203,7 @@ def simulate(cases: list[Prepared], *, t_end: float | None = None, t_drop: float
     n = int(round(t_end / dt))
     k0 = int(round(t_drop / dt))
     nt = n - k0 + 1
-    rec = np.empty((B, nt, len(CHANNELS)))
+    rec = np.empty((B, nt, len(CHANNELS)), dtype=np.float32)   # 7 digits: ample for DELs
     rq = np.empty((B, nt, 7)) if record_q else np.empty((B, 0, 7))
     pen0 = np.empty((B, nt))
     y = np.zeros((B, 12))

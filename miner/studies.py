@@ -115,6 +115,7 @@ class StudyResult:
     report: Path | None
     figures: list
     elapsed_s: float
+    cpu_s: float
     computed: int
     skipped: int
     extremes: dict
@@ -139,10 +140,12 @@ def main_effects(records: list, study: int) -> dict:
     return out
 
 
-def _run_one(case, model_path):
-    par, layout = case_params(case, model_path)
-    pr = prepare(par, layout)
-    return par, simulate([pr], record_q=True)
+def run_histories(cases, model_path=None, t_end=None):
+    """Re-simulate a few cases (same study) together, keeping their load histories:
+    (list of MinerParams, SimulationResult)."""
+    pp = [case_params(c, model_path) for c in cases]
+    res = simulate([prepare(par, layout) for par, layout in pp], t_end=t_end, record_q=False)
+    return [par for par, _ in pp], res
 
 
 def run_study(study: int, *, n_cases: int | None = None, out_dir: str | Path = "miner_study",
@@ -152,15 +155,24 @@ def run_study(study: int, *, n_cases: int | None = None, out_dir: str | Path = "
     """Run study ``study`` through :func:`mstmm.sweep.run_sweep` and write its table
     (``study{N}.csv``), plots (PNG) and HTML report into ``out_dir``."""
     import os
+    import resource
     from mstmm.sweep import run_sweep
     t0 = time.perf_counter()
+    def cpu():
+        own = resource.getrusage(resource.RUSAGE_SELF)
+        kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+    c0 = cpu()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     cases = study_cases(study, n_cases)
     nw = workers or (2 if scheduler is None else 2)
     nw = min(nw, os.cpu_count() or 1)
     if batch is None:
-        batch = max(1, math.ceil(len(cases) / (2 * nw)))
+        # one batch per worker: the generated code's cost per call is mostly numpy's
+        # per-operation overhead, so bigger batches are cheaper per case (see
+        # benchmarks/bench_miner.py); capped for memory (~110 MB of histories each)
+        batch = max(1, min(400, math.ceil(len(cases) / nw)))
     func = functools.partial(run_cases, model_path=model_path, t_end=t_end)
     res = run_sweep(func, cases, out / f"study{study}.csv", workers=nw, scheduler=scheduler,
                     batch=batch, progress=progress, desc=f"miner study {study}")
@@ -173,6 +185,6 @@ def run_study(study: int, *, n_cases: int | None = None, out_dir: str | Path = "
     if report:
         from .report import study_report
         figs, rep_path = study_report(study, recs, eff, extremes, out, model_path=model_path,
-                                      elapsed_s=time.perf_counter() - t0, sweep=res)
+                                      elapsed_s=time.perf_counter() - t0, sweep=res, t_end=t_end)
     return StudyResult(study, recs, res.table, rep_path, figs, time.perf_counter() - t0,
-                       len(res.computed), len(res.skipped), extremes, eff)
+                       cpu() - c0, len(res.computed), len(res.skipped), extremes, eff)

@@ -1,0 +1,65 @@
+"""The batched simulation: step-halving accuracy, batch independence, a small study
+through the sweep runner with a resume."""
+
+import numpy as np
+import pytest
+
+from miner.fatigue import dels
+from miner.params import load_params
+from miner.simulate import CHANNELS, prepare, simulate
+from miner.studies import run_study, study_cases
+
+
+def test_step_halving_changes_dels_by_less_than_one_percent(par):
+    """RK4 at the model file's 2 ms against 1 ms over 1.2 s (0.2 s dropped): the DELs
+    agree to 1 % (the accuracy we claim for the studies; measured ~1e-4)."""
+    pr = prepare(par)
+    a = simulate([pr], t_end=1.2, t_drop=0.2, dt=0.002, record_q=False)
+    b = simulate([pr], t_end=1.2, t_drop=0.2, dt=0.001, record_q=False)
+    da, db = dels(a.loads[0], a.t, CHANNELS), dels(b.loads[0], b.t, CHANNELS)
+    for k in da:
+        assert da[k] == pytest.approx(db[k], rel=0.01), k
+
+
+def test_cases_in_a_batch_are_independent(par):
+    """A case integrated alone or beside another gives the same histories (1e-9 of the
+    largest load: float32 recording gives 6e-8 of a value, so compare loosely enough for
+    that and tightly enough to catch any mixing of cases)."""
+    pr = prepare(par)
+    other = prepare(par.with_values(ke=par.values["ke"] * 1.1))
+    alone = simulate([pr], t_end=0.3, t_drop=0.0, record_q=False)
+    both = simulate([other, pr], t_end=0.3, t_drop=0.0, record_q=False)
+    scale = np.abs(alone.loads).max()
+    np.testing.assert_allclose(both.loads[1], alone.loads[0], atol=2e-7 * scale)
+    assert np.abs(both.loads[0] - alone.loads[0]).max() > 1e-4 * scale
+
+
+def test_mean_penetration_load_is_balanced(par):
+    """With the rest positions balancing gravity and the mean cutting load, the machine
+    stays near the operating point: the swing stays within 1 mrad of 22 deg."""
+    pr = prepare(par)
+    r = simulate([pr], t_end=1.0, t_drop=0.0)
+    assert np.abs(r.q[0, :, 2] - par.swing).max() < 1e-3
+
+
+def test_small_study_through_the_sweep_runner_with_resume(tmp_path):
+    """Study 1, first 4 cases, 2.4 s simulated: table, figures, report; a rerun with 6
+    cases computes only the 2 new ones."""
+    res = run_study(1, n_cases=4, out_dir=tmp_path, workers=1, progress=False, t_end=2.4)
+    assert res.computed == 4 and (tmp_path / "study1.csv").exists() and res.report.exists()
+    assert all(p.exists() and p.stat().st_size > 10_000 for p in res.figures)
+    assert all(r["DEL_Fy"] > 0 and r["mode6_hz"] > r["mode1_hz"] for r in res.records)
+    # case 2 differs from case 1 only in k4p (-10 % -> 0): its first mode group moves
+    assert res.records[0]["mode2_hz"] != res.records[1]["mode2_hz"]
+    res2 = run_study(1, n_cases=6, out_dir=tmp_path, workers=1, progress=False, t_end=2.4,
+                     report=False)
+    assert res2.computed == 2 and res2.skipped == 4
+    assert [r["case"] for r in res2.records] == [1, 2, 3, 4, 5, 6]
+
+
+def test_study_cases_numbering():
+    c = study_cases(1)
+    assert len(c) == 729 and c[0]["case"] == 1
+    assert c[364] == {"case": 365, "study": 1, **{f"f_{n}": 1.0 for n in
+                                                   ("k1", "k2", "ke", "kt", "k4", "k4p")}}
+    assert study_cases(2, 3)[2]["f_cthp"] == 0.15
