@@ -21,12 +21,13 @@ def g(x):
 def tables(system) -> str:
     out = ["## 4. Parameter tables (generated from `ufcmt_prior.toml` by "
            "`docs/make_parameter_tables.py`)", "", "### Rigid bodies", "",
-           "| id | name | kind | mass [kg] | cm [m] | inertia diag [kg m^2] | source |",
-           "|---|---|---|---|---|---|---|"]
+           "| id | name | kind | mass [kg] | cm [m] | inertia diag [kg m^2] | bounds [m] | source |",
+           "|---|---|---|---|---|---|---|---|"]
     for b in system.bodies:
         if isinstance(b, RigidBody):
+            box = "-" if b.bounds is None else f"{g(b.bounds[0])} .. {g(b.bounds[1])}"
             out.append(f"| {b.id} | {b.name} | {b.kind} | {b.mass:.4g} | {g(b.cm)} | "
-                       f"{g(np.diag(b.inertia))} | {b.note} |")
+                       f"{g(np.diag(b.inertia))} | {box} | {b.note} |")
     out += ["", "### Beams", "", "| id | name | start -> end [m] | E [Pa] | rho | A [m^2] | "
             "Iy, Iz, J [m^4] | source |", "|---|---|---|---|---|---|---|---|"]
     for b in system.bodies:

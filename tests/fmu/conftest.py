@@ -36,6 +36,14 @@ def ufcmt_system():
     return load_model(default_model_path())
 
 
+def holder_mode() -> int:
+    """The bundled model's mode number of the tool holder along z: the mode its
+    ``[[reference_mode]]`` table pairs with Table 3 mode 17 (waviness paper 3.3, "the
+    tool holder is moving along the z-axis"); unmeasured modes lie below it."""
+    refs = sorted(ufcmt_system().references["modes"], key=lambda r: r["n"])
+    return int(refs[16]["n"])
+
+
 @lru_cache(maxsize=None)
 def library_state_space(fmax_hz=FMAX_HZ):
     """The library's own modal state space of the bundled model (independent eigen solve)."""

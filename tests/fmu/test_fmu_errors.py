@@ -161,8 +161,9 @@ def test_f_max_far_above_the_build_cut_off_is_refused(ufcmt_dir):
 def test_outputs_read_in_initialisation_mode_see_the_parameters_and_inputs(ufcmt_dir):
     # a master resolving initial values reads outputs and calculated parameters in
     # initialisation mode: they must reflect what was set (D u, re-solved modes)
-    from conftest import library_state_space
+    from conftest import holder_mode, library_state_space
     ss = library_state_space()
+    f_holder = f"f_mode_{holder_mode()}"
     s = Slave(ufcmt_dir, "initread")
     s.fmu.setupExperiment(startTime=0.0)
     s.fmu.enterInitializationMode()
@@ -172,7 +173,8 @@ def test_outputs_read_in_initialisation_mode_see_the_parameters_and_inputs(ufcmt
              ss.inputs.index("Fz")]
     np.testing.assert_allclose(y, d, rtol=1e-12)
     s.fmu.setReal([s.vr["hinge30.k_z"]], [1.2e8])
-    f17 = s.real("f_mode_17")[0]
+    f17 = s.real(f_holder)[0]
     s.fmu.exitInitializationMode()
-    assert f17 == s.real("f_mode_17")[0] and f17 > 1000.0   # re-solved: 960 -> 1064 Hz
+    # re-solved: the holder mode (Table 3 mode 17) 978 -> above 1 kHz
+    assert f17 == s.real(f_holder)[0] and f17 > 1000.0
     s.free()

@@ -242,11 +242,13 @@ def test_stiffer_tool_holder_resolves_inside_the_fmu(ufcmt_dir, tmp_path, capsys
     f_cli = np.array([m["frequency_hz"] for m in doc["modes"]])
     assert f_fmu.shape == f_cli.shape
     np.testing.assert_allclose(f_fmu, f_cli, rtol=1e-9)
-    # and the change is real: the holder mode (17, 960 Hz at 9.5e7) moved up
+    # and the change is real: the holder mode (Table 3 mode 17, 978 Hz at 9.5e7) moved up
+    from conftest import holder_mode
     s0 = Slave(ufcmt_dir, "default").init()
     f0 = np.array(s0.real(*[f"f_mode_{i + 1}" for i in range(n)]))
     s0.free()
-    assert f_fmu[16] > f0[16] * 1.05
+    k = holder_mode() - 1
+    assert f_fmu[k] > f0[k] * 1.05
 
 
 _DIRECT_CASES = [("Fz", f) for f in (35.0, 150.0, 420.0, 760.0)] + \

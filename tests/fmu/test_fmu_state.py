@@ -63,15 +63,17 @@ def test_state_carries_the_parameters_it_was_taken_with(ufcmt_dir):
     s.fmu.freeFMUstate(snap)
     t_snap = s.t
     a = s.run(_u(100, 100), H)
-    f17 = s.real("f_mode_17")
+    from conftest import holder_mode
+    f_holder = f"f_mode_{holder_mode()}"
+    f17 = s.real(f_holder)
     s.free()
     r = Slave(ufcmt_dir, "par_b").init()
-    assert r.real("f_mode_17") != f17
+    assert r.real(f_holder) != f17
     st = r.fmu.deSerializeFMUstate(blob)
     r.fmu.setFMUstate(st)
     r.fmu.freeFMUstate(st)
     r.t = t_snap
-    assert r.real("hinge30.k_z", "f_mode_17") == [1.2e8] + f17
+    assert r.real("hinge30.k_z", f_holder) == [1.2e8] + f17
     b = r.run(_u(100, 100), H)
     r.free()
     np.testing.assert_array_equal(a, b)

@@ -134,19 +134,31 @@ def test_bad_parameter_bounds():
 
 
 def test_bundled_spec_loads():
-    spec = load_spec(__import__("mstmm.modelfile", fromlist=["package_file"])
-                     .package_file("ufcmt_calibration.toml"))
+    from mstmm.modelfile import load_model, package_file
+    spec = load_spec(package_file("ufcmt_calibration.toml"))
     assert spec["prior"].name == "ufcmt_prior.toml" and spec["prior"].exists()
-    assert len(spec["params"]) >= 10
-    # the paper's bearing maxima are upper bounds (ambient paper 3.4)
-    journal = next(p for p in spec["params"] if p.name.startswith("journal"))
-    assert journal.upper == 1.0
+    # fewer parameters than measured frequencies (issue 9: no more than the data determine)
+    assert 10 <= len(spec["params"]) < 18
     # the shapes the waviness paper names (3.3): modes 12, 14, 17
     assert sorted(t.mode for t in spec["shapes"]) == [12, 14, 17]
-    assert spec["mode_weights"] == {10: 2.0}
-    depth = next(p for p in spec["params"] if "depth" in p.name)
-    assert depth.anchor is not None and len(depth.anchor) == 3
-
+    # the ambient paper's bearing maxima (3.4) bound every bearing parameter: prior value
+    # x upper bound <= maximum (1e-9: round-off of the written factors)
+    prior = load_model(spec["prior"])
+    maxima = {(34, "k", 2): 2336.04e6, (34, "kr", 0): 9.865e6, (34, "kr", 1): 9.865e6,
+              (19, "k", 0): 748.36e6 / 2, (19, "k", 1): 748.36e6 / 2,
+              (26, "k", 0): 748.36e6 / 2, (26, "k", 1): 748.36e6 / 2}
+    bearing_params = 0
+    for p in spec["params"]:
+        for eid, fld, idx in p.targets:
+            if (eid, fld, idx) in maxima:
+                bearing_params += 1
+                value = getattr(prior.element(eid), fld)[idx]
+                assert value * p.upper <= maxima[(eid, fld, idx)] * (1 + 1e-9), p.name
+    assert bearing_params >= 3
+    # a start value (set near a measured mode) is not a prior: no pull toward it
+    starts = [p for p in spec["params"] if "START VALUE" in p.note]
+    assert starts and all(not p.regularise for p in starts)
+    assert all(p.regularise for p in spec["params"] if "START VALUE" not in p.note)
 
 def test_shape_target_is_reported():
     from mstmm.calibrate import ShapeTarget
@@ -235,3 +247,62 @@ def test_fd_and_analytic_jacobians_reach_the_same_fit():
     assert f.evaluations > a.evaluations
     with pytest.raises(ValueError, match="jacobian"):
         calibrate(_chain(), params, truth, jacobian="exact")
+
+
+def _two_oscillators(k_a=1e6, k_b=4e6):
+    # two bodies on their own springs (z only), weakly coupled: the shapes stay distinct
+    els = [RigidBody(1, "a", mass=10.0, cm=[0, 0, 0.1], inertia=[1, 1, 1]),
+           RigidBody(2, "b", mass=10.0, cm=[1, 0, 0.1], inertia=[1, 1, 1]),
+           Hinge(10, (1, "ground"), at=[0, 0, 0.1], k=[INF, INF, k_a], kr=[INF] * 3),
+           Hinge(11, (2, "ground"), at=[1, 0, 0.1], k=[INF, INF, k_b], kr=[INF] * 3),
+           Hinge(12, (2, 1), at=[0.5, 0, 0.1], k=[INF, INF, 1e4], kr=[INF] * 3)]
+    return System(tuple(els), name="two oscillators")
+
+
+def test_pairing_follows_the_shapes_through_a_crossing():
+    # prior: a at ~50 Hz, b at ~100 Hz.  Measured: b at 80 Hz and a at 120 Hz, i.e. the
+    # test's first mode is the prior's second (pairing [2, 1]); the fit must move a
+    # past b.  After the crossing the pairing follows the shapes (MAC tracking) and the
+    # fit reaches the truth; rtol 1e-3: the weak coupling spring (1e4 against 1e6) is
+    # not fitted and shifts the modes by ~1e-4
+    truth = _freqs(_two_oscillators(1e6 * (120 / 50.33) ** 2, 4e6 * (80 / 100.6) ** 2))
+    f0 = _freqs(_two_oscillators())
+    assert f0[0] < truth[0] < f0[1] < truth[1]
+    params = [Parameter("k_a", ((10, "k", 2),), 0.2, 10.0),
+              Parameter("k_b", ((11, "k", 2),), 0.2, 10.0)]
+    res = calibrate(_two_oscillators(), params, truth, regularisation=1e-10,
+                    extra_modes=0, pairing=[2, 1])
+    assert res.max_error_pct < 0.1, res.report()
+    # the test's first mode (b, 80 Hz) is now the model's first mode, a is the second
+    assert list(res.pairing) == [0, 1]
+    assert any("pairing follows the shapes" in n for n in res.notes)
+    assert np.all(res.mac_to_prior > 0.99)      # each mode kept its prior shape
+
+
+def test_start_values_are_not_pulled_toward():
+    # a factor with regularise=False feels no Tikhonov term: with a strong regularisation
+    # (lambda = 1) the regularised fit is held near the prior and misses the test by
+    # percent; the unregularised one fits it exactly (to the optimiser's tolerance; the
+    # 2-DOF inverse problem has two exact solutions, so the factors are not compared)
+    truth = _freqs(_chain(1.3e6, 4e5))
+    errors = {}
+    for reg in (True, False):
+        params = [Parameter("k1", ((10, "k", 2),), 0.2, 5.0, regularise=reg),
+                  Parameter("k2", ((11, "k", 2),), 0.2, 5.0, regularise=reg)]
+        res = calibrate(_chain(), params, truth, regularisation=1.0, extra_modes=0)
+        errors[reg] = res.max_error_pct
+    assert errors[True] > 1.0 and errors[False] < 1e-4, errors
+
+
+def test_shape_target_over_several_bodies():
+    # the fraction over a list of bodies is the sum of the single-body fractions
+    from mstmm.calibrate import ShapeTarget, _fraction, _modes, _shape_mask
+    s = _chain()
+    f, V, W, _ = _modes(s, 2, 10)
+    labels = _modes.labels
+    one = [_fraction(V, W, 0, _shape_mask(labels, b, ("z",))) for b in (1, 2)]
+    both = _fraction(V, W, 0, _shape_mask(labels, (1, 2), ("z",)))
+    assert both == pytest.approx(sum(one), rel=1e-12) and both == pytest.approx(1, rel=1e-9)
+    assert ShapeTarget(1, [1, 2], ("z",), 0.5).body == (1, 2)
+    with pytest.raises(ModelError):
+        ShapeTarget(1, ["a"], ("z",), 0.5)

@@ -512,6 +512,8 @@ RUN = {"modes", "frf", "info"}        # run these; calibrate (writes the bundled
 
 
 def _ufcmt_argv(command):
+    if "ufcmt" not in command:          # formulas in code spans need not be shell words
+        return None
     tokens = shlex.split(command, comments=True)
     if tokens and Path(tokens[0]).name == "ufcmt":
         return tokens[1:]
