@@ -38,3 +38,14 @@ def test_missing_source_is_refused(tmp_path):
     bad.write_text(text[:j] + 'source = ""' + text[k:])
     with pytest.raises(ParameterError, match="'L2', field 'source'"):
         load_params(bad)
+
+
+def test_simulate_json_and_files(tmp_path, capsys):
+    """2.3 s simulated (0.3 s kept after the 2 s transient): one JSON document, the CSV and
+    the PNG written, every DEL positive."""
+    assert main(["miner", "simulate", "--t-end", "2.3", "--out", str(tmp_path), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["wohler_exponent"] == 3.0
+    assert set(doc["del"]) == {"Fx", "Fy", "Fz", "Mx", "My", "Mz", "Mswing", "Mtilt"}
+    assert all(v > 0 for v in doc["del"].values())
+    assert (tmp_path / "loads.csv").exists() and (tmp_path / "loads.png").exists()
