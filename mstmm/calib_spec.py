@@ -133,7 +133,7 @@ def load_spec(path):
 
 
 def calibrate_spec(spec_path, prior_path=None, *, leave_out=None,
-                   allow_unidentified=None):
+                   allow_unidentified=None, regularise_all=False):
     """Run the calibration a spec file describes (what ``ufcmt calibrate`` does).
 
     The measured frequencies are the prior's ``[[reference_mode]]`` entries; the spec's
@@ -148,6 +148,10 @@ def calibrate_spec(spec_path, prior_path=None, *, leave_out=None,
         paired and tracked, so the result predicts it (held-out validation).
     allow_unidentified : bool, optional
         Overrides the spec's ``allow_unidentified``.
+    regularise_all : bool
+        Pull every factor toward 1, start values included (``regularise = false`` is
+        ignored): what a held-out fold does, so that a factor only the left-out mode
+        determined stays at its prior value instead of drifting to a bound.
 
     Returns ``(CalibrationResult, prior_path)``.
     """
@@ -184,6 +188,8 @@ def calibrate_spec(spec_path, prior_path=None, *, leave_out=None,
                              "reference modes")
         weights[leave_out - 1] = 0.0
     allow = spec["allow_unidentified"] if allow_unidentified is None else allow_unidentified
+    if regularise_all:
+        spec["params"] = [dataclasses.replace(p, regularise=True) for p in spec["params"]]
     try:
         res = calibrate(prior, spec["params"], test, weights=weights,
                         regularisation=spec["regularisation"],

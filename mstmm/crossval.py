@@ -7,6 +7,15 @@ error of mode ``i`` is that prediction's error; the in-sample errors are those o
 full fit.  A model whose parameters only absorb the data predicts held-out modes
 badly even when its in-sample fit is good.
 
+Without mode ``i`` some factor may be undetermined.  The fold then pulls every factor
+toward its prior value (start values too), so that factor stays where the prior put it
+rather than drifting to a bound along a direction no datum sees.  Such a prediction is
+*genuine* only if the factor's prior value has a physical source: when the undetermined
+direction is carried by a start value (a value set near a measured mode, ``regularise =
+false`` in the spec), the "prediction" just returns the start value, which was set from
+the test, so the mode is reported as not genuinely predicted and left out of the
+genuine RMS.
+
 The folds run in parallel over local processes (:mod:`concurrent.futures`); every
 fold is an independent calibration with single-threaded BLAS (the library's
 default), so ``workers`` processes use ``workers`` cores.
@@ -64,12 +73,23 @@ class CrossValidation:
     wall_s: float = 0.0
     workers: int = 1
 
+    @property
+    def genuine(self) -> np.ndarray:
+        """Per test mode: its held-out prediction did not just return a start value."""
+        g = np.ones(self.test_hz.size, bool)
+        for f in self.folds:
+            g[f["mode"] - 1] = f.get("genuine", True)
+        return g
+
     def to_dict(self) -> dict:
         """The JSON document of ``ufcmt calibrate --cross-validate --json``."""
         return {"in_sample": {**_stats(self.in_sample_pct),
                               "constraints_failed": list(self.in_sample_constraints_failed)},
                 "held_out": {**_stats(self.held_out_pct),
-                             "predicted_hz": self.held_out_hz.tolist()},
+                             "predicted_hz": self.held_out_hz.tolist(),
+                             "genuine": self.genuine.tolist()},
+                "held_out_genuine": {**_stats(self.held_out_pct[self.genuine]),
+                                     "modes": (np.flatnonzero(self.genuine) + 1).tolist()},
                 "test_hz": self.test_hz.tolist(),
                 "parameters": list(self.parameters),
                 "in_sample_theta": self.in_sample_theta.tolist(),
@@ -80,34 +100,56 @@ class CrossValidation:
                           "elapsed_s": "s"}}
 
     def report(self) -> str:
-        lines = [" n   test [Hz]  in-sample %  held-out [Hz]  held-out %"]
-        for i, (ft, a, fh, b) in enumerate(zip(self.test_hz, self.in_sample_pct,
-                                               self.held_out_hz, self.held_out_pct)):
-            lines.append(f"{i + 1:2d} {ft:11.2f} {a:+11.2f} {fh:14.2f} {b:+11.2f}")
+        lines = [" n   test [Hz]  in-sample %  held-out [Hz]  held-out %  genuine"]
+        for i, (ft, a, fh, b, g) in enumerate(zip(self.test_hz, self.in_sample_pct,
+                                                  self.held_out_hz, self.held_out_pct,
+                                                  self.genuine)):
+            lines.append(f"{i + 1:2d} {ft:11.2f} {a:+11.2f} {fh:14.2f} {b:+11.2f}  "
+                         f"{'yes' if g else 'no (start value)'}")
         ins, out = _stats(self.in_sample_pct), _stats(self.held_out_pct)
         lines.append(f"in-sample: max {ins['max_pct']:.2f} %, RMS {ins['rms_pct']:.2f} %; "
                      f"held-out: max {out['max_pct']:.2f} %, RMS {out['rms_pct']:.2f} %")
+        if self.genuine.any():
+            gen = _stats(self.held_out_pct[self.genuine])
+            lines.append(f"held-out, genuine predictions only ({int(self.genuine.sum())} "
+                         f"modes): max {gen['max_pct']:.2f} %, RMS {gen['rms_pct']:.2f} %")
         lines.append(f"{len(self.folds) + 1} calibrations on {self.workers} process(es) in "
                      f"{self.wall_s:.1f} s")
         lines += [f"in-sample constraint not met: {m}"
                   for m in self.in_sample_constraints_failed]
         for f in self.folds:
             if f["unidentified"]:
+                held = f.get("held_by_start_value") or []
                 lines.append(f"note: without mode {f['mode']}, {f['unidentified']} "
                              "parameter direction(s) are poorly determined (held at the "
-                             "prior by the regularisation)")
+                             "prior by the regularisation"
+                             + (f"; carried by the start value(s) {held}: not a genuine "
+                                "prediction)" if held else ")"))
         return "\n".join(lines)
+
+
+#: a component of an undetermined direction this large makes that factor part of it
+DIRECTION_COMPONENT = 0.3
 
 
 def _fit(spec_path, prior_path, leave_out):
     """One calibration (a worker's job): the full fit (``leave_out`` None) or a fold."""
-    from mstmm.calib_spec import calibrate_spec
+    from mstmm.calib_spec import calibrate_spec, load_spec
     t0 = time.perf_counter()
     # the folds fit with one datum fewer; a direction the full data determine may not be
-    # determined without it -- the regularisation holds it, and the fold reports it
+    # determined without it -- the regularisation (of every factor) holds it, and the
+    # fold reports it
+    fold = leave_out is not None
     res, _ = calibrate_spec(spec_path, prior_path, leave_out=leave_out,
-                            allow_unidentified=True if leave_out else None)
+                            allow_unidentified=True if fold else None,
+                            regularise_all=fold)
+    starts = {p.name for p in load_spec(spec_path)["params"] if not p.regularise}
+    held_by_start = sorted({name for d in res.identifiability_prior.poor
+                            for name, c in d.components(DIRECTION_COMPONENT)
+                            if name in starts})
     return {"mode": leave_out, "theta": res.theta.tolist(),
+            "held_by_start_value": held_by_start,
+            "genuine": not held_by_start,
             "frequencies_hz": res.frequencies_hz.tolist(),
             "errors_pct": res.errors_pct.tolist(), "test_hz": res.test_hz.tolist(),
             "names": [p.name for p in res.params],

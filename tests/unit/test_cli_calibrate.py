@@ -191,3 +191,32 @@ def test_parallel_folds_equal_serial_ones(tmp_path):
     assert a.held_out_pct.tolist() == b.held_out_pct.tolist()
     assert [f["theta"] for f in a.folds] == [f["theta"] for f in b.folds]
     assert len({tuple(f["theta"]) for f in a.folds}) == 5      # five different fits
+
+
+def test_held_out_prediction_carried_by_a_start_value_is_not_genuine(case):
+    # one factor per spring: five factors for five modes, so every fold leaves one
+    # direction undetermined.  The folds hold it at the prior.  When that direction is
+    # carried by a start value (regularise = false: a value set near the test), the
+    # "prediction" returns what the test put in: it is flagged and left out of the
+    # genuine RMS; with physical priors only, every fold is a genuine prediction
+    from mstmm.crossval import cross_validate
+    tmp_path, _ = case
+    def parameters(start):
+        return "".join(
+            f'\n[[parameter]]\nname = "spring {h}"\ntargets = [[{h}, "k", 2]]\n'
+            f'lower = 0.5\nupper = 2.0\n' + ("regularise = false\n" if start and h == 11
+                                               else "")
+            for h in (11, 12, 13, 14, 15))
+    for start in (True, False):
+        body = parameters(start)
+        spec = tmp_path / f"spec_{start}.toml"
+        spec.write_text('[calibration]\nprior = "prior.toml"\nregularisation = 1e-6\n'
+                        'beam_elements = 2\nallow_unidentified = true\n' + body)
+        cv = cross_validate(spec, workers=1)
+        d = cv.to_dict()
+        if start:
+            assert not all(d["held_out"]["genuine"]), d["folds"]
+            assert set(d["held_out_genuine"]["modes"]) < set(range(1, 6))
+            assert "not a genuine prediction" in cv.report()
+        else:
+            assert all(d["held_out"]["genuine"])
