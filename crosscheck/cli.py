@@ -39,8 +39,13 @@ def _cmd(args):
                    time_responses=not args.no_time, reductions=not args.no_reductions)
     paths = _paths(args)
     checks = []
-    with tqdm(total=len(paths) * steps_for(opts), desc="crosscheck", file=sys.stderr,
-              unit="step", disable=args.quiet) as bar:
+    import contextlib
+    import exudyn
+    exudyn.SetWriteToConsole(False)          # exudyn's own messages would reach stdout
+    quiet_stdout = contextlib.redirect_stdout(sys.stderr) if args.json else \
+        contextlib.nullcontext()
+    with quiet_stdout, tqdm(total=len(paths) * steps_for(opts), desc="crosscheck",
+                            file=sys.stderr, unit="step", disable=args.quiet) as bar:
         def progress(label):
             bar.set_postfix_str(label)
             bar.update(1)

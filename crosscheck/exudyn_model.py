@@ -72,8 +72,9 @@ class ExudynSettings:
         Mass given to a massless flake (0: massless; it is then held by its rigid
         hinges through the constraint projection).
     damping : {"model", "none", "rayleigh"}
-        ``"model"``: the hinges' own dampers; ``"none"``; ``"rayleigh"``: hinges get
-        ``beta k`` and beams ``beta`` times their section stiffness, ``beta`` below.
+        ``"model"``: the hinges' own dampers; ``"none"``; ``"rayleigh"``: no element
+        damping; call :meth:`ExudynModel.add_rayleigh_damping` after assembly for
+        ``D = beta K`` of the whole structure.
     beta : float  [s]
         Stiffness-proportional damping coefficient for ``damping="rayleigh"``.
     """
@@ -169,6 +170,45 @@ class ExudynModel:
             return T
         raise ValueError(f"element {body} is a hinge; points lie on bodies")
 
+    def stiffness_matrix(self) -> np.ndarray:
+        """exudyn's own tangent stiffness of the ODE2 coordinates at the reference,
+        ``-d(f)/dq`` (the static solver's Jacobian, as ``ComputeODE2Eigenvalues``)."""
+        import exudyn as exu
+        sim = exu.SimulationSettings()
+        sim.staticSolver.verboseMode = 0
+        sim.linearSolverSettings.ignoreSingularJacobian = True
+        solver = exu.MainSolverStatic()
+        solver.InitializeSolver(self.mbs, sim)
+        n = solver.GetODE2size()
+        solver.ComputeJacobianODE2RHS(self.mbs, scalarFactor_ODE2=-1,
+                                      scalarFactor_ODE2_t=0, scalarFactor_ODE1=0)
+        K = np.array(solver.GetSystemJacobian())[:n, :n]
+        solver.FinalizeSolver(self.mbs, sim)
+        return K
+
+    def add_rayleigh_damping(self, beta: float) -> None:
+        """Stiffness-proportional damping ``D = beta K`` of the whole structure, with
+        ``K`` exudyn's own stiffness matrix, as one ``ObjectGenericODE2`` over every
+        node (the model must be assembled; it is assembled again).
+
+        Not through the elements: ``ObjectBeamGeometricallyExact`` in exudyn 1.13
+        ignores ``BeamSection.dampingMatrix`` (the complex eigenvalues of a damped
+        cantilever have zero real parts; measured, docs/crosscheck.md), so a beam's
+        damping has to be added at system level.
+        """
+        import exudyn.itemInterface as eii
+        K = self.stiffness_matrix()
+        K = 0.5 * (K + K.T)
+        nodes = sorted(list(self.body_nodes.values()) +
+                       [nd for ns in self.beam_nodes.values() for _, nd in ns],
+                       key=lambda nd: self.mbs.GetNodeODE2Index(nd))
+        idx = np.concatenate([self.node_dofs(nd) for nd in nodes])
+        D = beta * K[np.ix_(idx, idx)]
+        Z = np.zeros_like(D)
+        self.mbs.AddObject(eii.ObjectGenericODE2(nodeNumbers=nodes, massMatrix=Z,
+                                                 stiffnessMatrix=Z, dampingMatrix=D))
+        self.mbs.Assemble()
+
     def named_point_rows(self, name: str) -> np.ndarray:
         p = self.system.point(name)
         return self.point_rows(p.body, p.at)
@@ -183,9 +223,7 @@ def _hinge_damping(h: Hinge, settings: ExudynSettings):
     if settings.damping == "none":
         return np.zeros(3), np.zeros(3)
     if settings.damping == "rayleigh":
-        k = np.where(np.isinf(h.k), 0.0, h.k)
-        kr = np.where(np.isinf(h.kr), 0.0, h.kr)
-        return settings.beta * k, settings.beta * kr
+        return np.zeros(3), np.zeros(3)        # see ExudynModel.add_rayleigh_damping
     return np.asarray(h.c, float), np.asarray(h.cr, float)
 
 
@@ -262,8 +300,6 @@ def _add_beam(model: ExudynModel, b: Beam, exu, eii, rot2xyz):
     K = np.diag([b.E * b.A, s.shear_factor * b.G * b.A, s.shear_factor * b.G * b.A,
                  b.G * b.J, b.E * b.Iy, b.E * b.Iz])
     sec.stiffnessMatrix = K
-    if s.damping == "rayleigh":
-        sec.dampingMatrix = s.beta * K
     sec.massPerLength = b.rho * b.A
     rho = b.rho if b.rho > 0 else 1e-9
     sec.inertia = np.diag([rho * b.Ip, s.rotary_factor * rho * b.Iy,

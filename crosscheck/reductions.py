@@ -219,7 +219,10 @@ def reduction_study(system, options: Optional[ReductionOptions] = None,
     t0 = time.perf_counter()
     # beyond the minimal realisation (Hankel singular values at round-off: modes the
     # channels neither excite nor see) slycot returns the minimal order
-    minimal = int(np.sum(st.hsv > 1e-10 * st.hsv[0]))
+    # (slycot's Gramian product can come out slightly indefinite for the smallest or
+    # largest values of ill-conditioned models: numpy's sqrt gives nan there)
+    finite = st.hsv[np.isfinite(st.hsv)]
+    minimal = int(np.sum(finite > 1e-10 * finite.max())) if finite.size else 0
     orders = list(range(2, min(minimal, st.n_states - 1) + 1, 2))
     Hb = {}
     import warnings

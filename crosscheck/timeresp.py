@@ -62,8 +62,14 @@ class TimeOptions:
     seed : int
     fmax_modes_hz : float  [Hz]
         Modes kept by the FMU, MSTMM and python-control (the FMU's build cut-off).
-    beam_elements : int
-        Beam mesh of the exudyn model.
+    beam_elements : int, optional
+        Beam mesh of the exudyn model.  Default: the coarsest of ``meshes`` whose
+        frequency errors against MSTMM (exudyn's eigen solution) keep the phase that
+        each lightly damped mode accumulates while it rings, ``2 pi f delta`` times
+        ``min(duration, 1 / (zeta omega))``, below ``phase_tolerance`` [rad]: a beam
+        mesh that is good to 0.5 % in frequency is not good enough for a 0.5 s record
+        of a mode with 0.1 % damping (the 1 m cantilever's 100 Hz mode at 32 elements
+        per beam is 0.23 % off and drifts by 0.7 rad).
     spectral_radius : float
         Generalised-alpha spectral radius at infinity (numerical damping of the
         discretisation's highest modes).
@@ -85,7 +91,9 @@ class TimeOptions:
     ground_band: tuple = (10.0, 500.0)
     seed: int = 10
     fmax_modes_hz: float = 2000.0
-    beam_elements: int = 32
+    beam_elements: Optional[int] = None
+    meshes: tuple = (8, 16, 32, 64, 128)
+    phase_tolerance: float = 0.1
     spectral_radius: float = 0.9
     transient: Optional[float] = None
     zeta: Optional[float] = None
@@ -270,6 +278,8 @@ def run_exudyn(system, case: LoadCase, output, options: TimeOptions, beta: float
                     storeInternal=True))
                 sensors.append((s, sign * wk))
     mbs.Assemble()
+    model.n_ode2 = mbs.systemData.ODE2Size()
+    model.add_rayleigh_damping(beta)
     sim = exu.SimulationSettings()
     ti = sim.timeIntegration
     ti.numberOfSteps = len(t_grid) - 1
@@ -377,6 +387,9 @@ def four_way(system, path=None, options: Optional[TimeOptions] = None,
     f_ref = float(np.median(f[f <= 1200.0])) if np.any(f <= 1200.0) else float(f[0])
     beta = 2 * zeta / (2 * np.pi * f_ref)
     damped = rayleigh_system(system, beta)
+    mesh, phase = _choose_mesh(system, modal, beta, options)
+    options = dataclasses.replace(options, beam_elements=mesh)
+    res.options = options
     ins = [i for i in (f_in, g_in) if i]
     t0 = time.perf_counter()
     ss = modal_state_space(damped, ins, [out], fmax_hz=options.fmax_modes_hz)
@@ -400,7 +413,8 @@ def four_way(system, path=None, options: Optional[TimeOptions] = None,
                     "mstmm_solver": "mstmm.simulate (exact ZOH recursion, step-mean input)",
                     "control_solver": "control.forced_response (exact, linear input)",
                     "fmu_solver": "FMPy simulate_fmu (exact ZOH step, step-mean input)",
-                    "state_space_s": t_ss, "fmu_build_s": t_build}
+                    "state_space_s": t_ss, "fmu_build_s": t_build,
+                    "exudyn_mesh_phase_rad": phase}
     for case in signals(options, f_in, g_in):
         res.cases.append(case)
         y, el = {}, {}
@@ -411,6 +425,32 @@ def four_way(system, path=None, options: Optional[TimeOptions] = None,
         y["control"], el["control"] = run_control(ss, case, out, options)
         res.y[case.name], res.elapsed[case.name] = y, el
     return res
+
+
+def _choose_mesh(system, modal, beta, options: TimeOptions):
+    """(beam elements, worst accumulated phase [rad]) for the exudyn time run."""
+    from mstmm.elements import Beam
+
+    from crosscheck.exudyn_model import ExudynSettings
+    from crosscheck.modal import exudyn_modes
+    if options.beam_elements is not None:
+        return int(options.beam_elements), float("nan")
+    if not any(isinstance(b, Beam) for b in system.bodies):
+        return 1, 0.0
+    f = modal.frequencies_hz
+    f = f[f <= 1200.0]
+    w = 2 * np.pi * f
+    ring = np.minimum(options.duration, 1.0 / np.maximum(beta * w / 2 * w, 1e-300))
+    phase = np.inf
+    for n in options.meshes:
+        ex = exudyn_modes(system, 1200.0 * 1.1, ExudynSettings(beam_elements=n),
+                          modal.rigid_body_modes)
+        k = min(len(ex), f.size)
+        delta = np.abs(ex.frequencies_hz[:k] / f[:k] - 1)
+        phase = float(np.max(w[:k] * delta * ring[:k])) if k else 0.0
+        if phase <= options.phase_tolerance:
+            return n, phase
+    return options.meshes[-1], phase
 
 
 # ---------------------------------------------------------------------- verdicts

@@ -64,7 +64,9 @@ def test_reductions(name):
         assert v.engine == "control"
         assert v.passed, (v.name, v.value, v.details.get("recommended"))
     # Hankel singular values sorted, and the recommendation is a real reduction
-    assert np.all(np.diff(st.hsv) <= 1e-12 * st.hsv[0])
+    h = st.hsv[np.isfinite(st.hsv)]
+    assert h.size >= st.recommended_balanced
+    assert np.all(np.diff(h) <= 1e-12 * h[0])
     assert st.recommended_balanced < st.n_states
     assert st.recommended_modes <= st.mode_hz.size
 
