@@ -211,6 +211,8 @@ class CutterModel:
         self.rxt = np.cross(rC, tC)
         self.centre_op = np.asarray(centre_op, float)
         self.dcm_T_op = np.asarray(dcm_T_op, float)
+        if self.dcm_T_op.ndim == 3 and np.ptp(self.dcm_T_op, axis=0).max() == 0:
+            self.dcm_T_op = self.dcm_T_op[0]      # one operating frame for the whole batch
         self.half_arc = np.radians(par.wheel["contact_arc_deg"]) / 2
         self.p0 = par.penetration
         c = par.cutter
@@ -228,17 +230,24 @@ class CutterModel:
     def __call__(self, phi, centre, dcm_C) -> WheelLoads:
         """Loads for wheel angles ``phi`` (B,), centres (B, 3) and wheel DCMs (B, 3, 3)."""
         phi = np.asarray(phi, float)
-        pnom, inside = self.nominal_penetration(phi)
-        c, s = np.cos(phi), np.sin(phi)
+        shared = phi.ndim == 1 and self.dcm_T_op.ndim == 2 and np.ptp(phi) == 0
+        ph = phi[:1] if shared else phi           # one wheel angle for the whole batch
+        pnom, inside = self.nominal_penetration(ph)
+        c, s = np.cos(ph), np.sin(ph)
         # operating-configuration DCM of C: T_op @ Ry(phi) (appendix: C = T rot(phi, T.y))
-        Ry = np.zeros(phi.shape + (3, 3))
+        Ry = np.zeros(ph.shape + (3, 3))
         Ry[..., 0, 0] = c; Ry[..., 0, 2] = s; Ry[..., 1, 1] = 1
         Ry[..., 2, 0] = -s; Ry[..., 2, 2] = c
         C_op = np.matmul(self.dcm_T_op, Ry)
         # tip displacement projected on the nominal normal:
         #   (x - x_op).n_op + r^T (C^T C_op) n - r.n
-        Q = np.matmul(np.swapaxes(dcm_C, -1, -2), C_op).reshape(-1, 9)
-        dc = np.einsum("bji,bj->bi", C_op, centre - self.centre_op)
+        if shared:
+            C_op = C_op[0]
+            Q = np.matmul(np.swapaxes(dcm_C, -1, -2), C_op).reshape(-1, 9)
+            dc = (centre - self.centre_op) @ C_op
+        else:
+            Q = np.matmul(np.swapaxes(dcm_C, -1, -2), C_op).reshape(-1, 9)
+            dc = np.einsum("bji,bj->bi", C_op, centre - self.centre_op)
         pen = pnom + dc @ self.nC.T + Q @ self.W - self.rn
         pen = np.where(inside, np.clip(pen, 0.0, self.Rc), 0.0)
         cos_a = (self.Rc - pen) / self.Rc

@@ -70,3 +70,21 @@ def test_a_wheel_pushed_into_the_rock_cuts_deeper(par):
     w0 = cm(phi, centre[None], dcm_T[None])
     w1 = cm(phi, (centre + 1e-3 * n)[None], dcm_T[None])
     assert w1.penetration[0, k] - w0.penetration[0, k] == pytest.approx(1e-3, rel=1e-9)
+
+
+def test_batch_of_different_angles_equals_single_evaluations(par):
+    """The shared-angle fast path (one wheel angle for the batch) and the general path
+    agree: rounding only (1e-9 of the largest force)."""
+    lay = reference_layout(par)
+    centre, dcm_T = operating_frames(par)
+    rng = np.random.default_rng(1)
+    cen = centre + 1e-3 * rng.standard_normal((2, 3))
+    c, s = math.cos(0.02), math.sin(0.02)
+    tilt = np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+    dcm = np.stack([dcm_T @ tilt, tilt.T @ dcm_T])
+    phis = np.array([0.1, 1.7])
+    both = CutterModel(par, lay, np.stack([centre] * 2), np.stack([dcm_T, dcm_T @ tilt @ tilt.T]))(phis, cen, dcm)
+    for i in range(2):
+        one = CutterModel(par, lay, centre, dcm_T)(phis[i:i + 1], cen[i:i + 1], dcm[i:i + 1])
+        np.testing.assert_allclose(both.force[i], one.force[0], rtol=1e-9, atol=1e-9 * np.abs(one.force).max())
+        np.testing.assert_allclose(both.penetration[i], one.penetration[0], atol=1e-12)

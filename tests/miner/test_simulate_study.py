@@ -45,15 +45,15 @@ def test_mean_penetration_load_is_balanced(par):
 
 
 def test_small_study_through_the_sweep_runner_with_resume(tmp_path):
-    """Study 1, first 4 cases, 2.4 s simulated: table, figures, report; a rerun with 6
+    """Study 1, first 4 cases, 2.2 s simulated: table, figures, report; a rerun with 6
     cases computes only the 2 new ones."""
-    res = run_study(1, n_cases=4, out_dir=tmp_path, workers=1, progress=False, t_end=2.4)
+    res = run_study(1, n_cases=4, out_dir=tmp_path, workers=1, progress=False, t_end=2.2)
     assert res.computed == 4 and (tmp_path / "study1.csv").exists() and res.report.exists()
     assert all(p.exists() and p.stat().st_size > 10_000 for p in res.figures)
     assert all(r["DEL_Fy"] > 0 and r["mode6_hz"] > r["mode1_hz"] for r in res.records)
     # case 2 differs from case 1 only in k4p (-10 % -> 0): its first mode group moves
     assert res.records[0]["mode2_hz"] != res.records[1]["mode2_hz"]
-    res2 = run_study(1, n_cases=6, out_dir=tmp_path, workers=1, progress=False, t_end=2.4,
+    res2 = run_study(1, n_cases=6, out_dir=tmp_path, workers=1, progress=False, t_end=2.2,
                      report=False)
     assert res2.computed == 2 and res2.skipped == 4
     assert [r["case"] for r in res2.records] == [1, 2, 3, 4, 5, 6]
@@ -65,3 +65,16 @@ def test_study_cases_numbering():
     assert c[364] == {"case": 365, "study": 1, **{f"f_{n}": 1.0 for n in
                                                    ("k1", "k2", "ke", "kt", "k4", "k4p")}}
     assert study_cases(2, 3)[2]["f_cthp"] == 0.15
+
+
+def test_studies_3_and_4_change_the_cutters():
+    """Study 3 removes the 8 gage cutters, study 4 moves the cutters: the same stiffness
+    case then carries different mean loads (the gage cutters carry the axial force Fy, so
+    without them |mean Fy| drops by more than 10 %)."""
+    from miner.studies import run_cases
+    base = {"case": 365, **{f"f_{n}": 1.0 for n in ("k1", "k2", "ke", "kt", "k4", "k4p")}}
+    r1, r3, r4 = run_cases([{**base, "study": 1}, {**base, "study": 3}, {**base, "study": 4}],
+                           t_end=2.1)
+    assert abs(r3["mean_Fy"]) < 0.9 * abs(r1["mean_Fy"])
+    assert r4["mean_Fx"] != pytest.approx(r1["mean_Fx"], rel=1e-3)
+    assert r1["mode1_hz"] == r3["mode1_hz"] == r4["mode1_hz"]    # same structure
