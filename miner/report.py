@@ -72,7 +72,8 @@ def effects_figure(effects: dict, study: int):
     for j, n in enumerate(names):
         ax.bar(x + j * w, [100 * effects[ch].get(n, 0) for ch in CHANNELS], w, label=n)
     ax.set_xticks(x + 0.4 - w / 2, CHANNELS)
-    ax.set_ylabel("main effect high - low [% of mean DEL]")
+    ax.set_ylabel(("DEL at 15 % minus at 35 % damping" if study == 2 else
+                   "DEL at +10 % minus at -10 %") + "\n[% of mean DEL]")
     ax.axhline(0, color="k", lw=0.5)
     ax.legend(ncol=6, fontsize=8)
     ax.set_title(f"Study {study}: which parameter drives which load")
@@ -111,7 +112,8 @@ def study_report(study, records, effects, extremes, out: Path, *, model_path=Non
     if all(effects.values()):
         f = effects_figure(effects, study)
         p = out / f"study{study}_effects.png"; f.savefig(p, dpi=110); figs.append(p)
-        s.figure(f, "main effect of each parameter (mean DEL at its high level minus at its low level)")
+        s.figure(f, "main effect of each parameter: mean DEL at its third level minus at its first "
+                    "(study 2: 15 % minus 35 % of the reference damping), over the mean DEL")
         rows = [(ch, n, 100 * e) for ch, (n, e) in dominant(effects).items()]
         s.table(["load", "dominant parameter", "effect [% of mean DEL]"], rows,
                 caption="ours: the parameter with the largest main effect on each DEL")

@@ -123,8 +123,11 @@ class StudyResult:
 
 
 def main_effects(records: list, study: int) -> dict:
-    """Main effect of each varied parameter on each DEL: (mean DEL at the high level -
-    mean at the low level) / overall mean [-], averaged over all other parameters."""
+    """Main effect of each varied parameter on each DEL: (mean DEL at the third level -
+    mean at the first level) / overall mean [-], averaged over all other parameters.
+
+    Study 1, 3, 4: +10 % minus -10 % stiffness; study 2: 15 % minus 35 % of the
+    reference damping (a positive effect: the load rises as the damping falls)."""
     names = STUDY_PARAMS[study]
     lo, _, hi = STUDY_LEVELS[study]
     out = {}
