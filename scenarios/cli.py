@@ -1,0 +1,111 @@
+"""``ufcmt scenario NAME [--out DIR] [--json] [options]``: registered into ``ufcmt`` through
+the entry point group ``ufcmt.commands`` (nothing imports ``scenarios``).
+
+With ``--json`` exactly one JSON document goes to stdout; logs and progress bars go to
+stderr. Every scenario writes its CSV/JSON/PNG files into ``--out`` (default
+``scenario_out/``).
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+from pathlib import Path
+
+log = logging.getLogger("scenarios")
+
+NAMES = ("cutting", "surface", "improvement", "bending", "all")
+
+
+def _emit(args, doc, lines):
+    from mstmm.cli import json_document
+    if args.json:
+        print(json_document(doc))
+    else:
+        for line in lines:
+            print(line)
+
+
+def _fmu(args):
+    from scenarios.engine import ensure_fmu
+    if args.engine != "fmu":
+        return None
+    return ensure_fmu(args.fmu, args.out)
+
+
+def _cmd_cutting(args):
+    from scenarios.cutting import run_cutting, write_outputs
+    fmu = _fmu(args)
+    docs = []
+    for rpm in args.rpm or [280.0]:
+        res = run_cutting(rpm, n_rev=args.n_rev, dt=args.dt, engine=args.engine, fmu=fmu,
+                          progress=not args.no_progress)
+        docs.append(write_outputs(res, args.out))
+    doc = docs[0] if len(docs) == 1 else {"scenario": "cutting", "runs": docs}
+    lines = []
+    for d in docs:
+        lines.append(f"cutting at {d['rpm']:g} rpm ({d['engine']}): dominant "
+                     + ", ".join(f"{f:.1f} Hz (model mode {m['model_mode']}, Table 3 mode "
+                                 f"{m['table3_mode']})" for f, m in
+                                 zip(d["dominant_frequencies_hz"], d["modes"]))
+                     + f"; paper (280 rpm): {d['paper_frequencies_hz']} Hz; force "
+                     f"Fc {d['force_amplitude_n']['cutting_Fc']:.3f} N, "
+                     f"Ft {d['force_amplitude_n']['thrust_Ft_z']:.3f} N")
+    _emit(args, doc, lines)
+    return 0
+
+
+def _cmd_surface(args):
+    from scenarios import reference as ref
+    from scenarios.surface import run_surface, write_outputs
+    fmu = _fmu(args)
+    rpm = (args.rpm or [280.0])[0]
+    res = run_surface(rpm, n_positions=args.positions, n_rev=args.n_rev, dt=args.dt,
+                      grid=args.grid * 1e-3, engine=args.engine, fmu=fmu,
+                      progress=not args.no_progress)
+    doc = write_outputs(res, args.out)
+    lines = [f"surface at {rpm:g} rpm ({doc['engine']}): PV in PSD1 {doc['pv_psd1_nm']:.2f} nm "
+             f"(paper: {ref.PV_PSD1_MEASURED_NM} measured, {ref.PV_PSD1_SIMULATED_NM} "
+             f"simulated); inner 90 %: {doc['pv_psd1_inner90_nm']:.2f} nm"]
+    for r, w in doc["time_frequencies_hz"].items():
+        lines.append(f"  {r} rpm: periods {[round(p, 1) for p in doc['spatial_periods_mm'][r]]} mm"
+                     f" -> {[round(f, 1) for f in w]} Hz (paper Table 2: "
+                     f"{list(ref.TABLE2_TIME_FREQ_HZ.get(float(r), ()))})")
+    _emit(args, doc, lines)
+    return 0
+
+
+def _cmd(args):
+    logging.basicConfig(level=logging.INFO, stream=sys.stderr,
+                        format="%(levelname)s %(name)s: %(message)s")
+    args.out = Path(args.out)
+    args.out.mkdir(parents=True, exist_ok=True)
+    return COMMANDS[args.name](args)
+
+
+COMMANDS = {"cutting": _cmd_cutting, "surface": _cmd_surface}
+
+
+def register(subparsers):
+    """Add ``scenario`` to the ``ufcmt`` parser."""
+    p = subparsers.add_parser("scenario", help="the papers' studies on the UFCMT model "
+                                               "(cutting, surface, improvement, bending, all)")
+    p.add_argument("name", choices=sorted(COMMANDS), metavar="NAME",
+                   help="scenario: " + ", ".join(sorted(COMMANDS)))
+    p.add_argument("--out", default="scenario_out", help="output folder (default scenario_out)")
+    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    p.add_argument("--engine", choices=("fmu", "library"), default="fmu",
+                   help="time simulation through the FMU in FMPy (default) or mstmm")
+    p.add_argument("--fmu", help="UFCMT FMU with hinge30.k_z tunable (default: built into "
+                                 "--out as UFCMT.fmu when missing)")
+    p.add_argument("--rpm", type=float, action="append",
+                   help="spindle speed [rpm] (repeatable; default 280)")
+    p.add_argument("--n-rev", type=int, default=4,
+                   help="revolutions simulated from rest (the last is analysed; default 4)")
+    p.add_argument("--dt", type=float, default=1e-4, help="communication step [s] (1e-4)")
+    p.add_argument("--positions", type=int, default=5,
+                   help="surface: chords simulated across the workpiece (default 5)")
+    p.add_argument("--grid", type=float, default=0.25,
+                   help="surface: height-map spacing [mm] (default 0.25)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.set_defaults(func=_cmd)

@@ -1,0 +1,190 @@
+"""Cutting-force pulse train of diamond fly-cutting of copper (waviness paper sec. 3-4).
+
+Force model (mechanistic, specific cutting energy times chip cross-section):
+
+* chip cross-section removed per pass ``A = f_r a_p cos(theta)``: the feed per revolution
+  ``f_r = v_f / N`` measured normal to the arc path (the arc's normal is radial, the feed
+  is along x, so at the arc angle ``theta`` only ``f_r cos(theta)`` of it is normal to the
+  path), times the depth of cut ``a_p``. In steady fly-cutting the material removed per
+  pass is exactly this strip (volume per revolution = feed x depth x path length),
+  whatever the tool's nose radius;
+* cutting (tangential) force ``F_c = u_c A``, opposite to the tool's velocity;
+* thrust force ``F_t = r_t F_c`` pushing the tool away from the workpiece (+z).
+
+The nose radius ``r_n`` does not change ``A``; it sets the engaged edge length
+``~ sqrt(2 r_n a_p) + f_r / 2`` and so the chip thickness (reported by
+:meth:`ForceModel.chip_geometry`, to show the chip thickness the specific energy is taken
+at), and the cusp ``f_r^2 / (8 r_n)`` of the surface at the feed period (far below the
+PSD1 band).
+
+Sources of the figures (none is adjusted to any result of the scenarios):
+
+* ``a_p = 4 um``, feed 12 mm/min, spindle speed, head diameter 650 mm, workpiece 100 mm:
+  waviness paper sec. 3.1-3.2 (:mod:`scenarios.reference`).
+* ``u_c = 2.5e9 J/m^3`` (2.5 GPa): specific cutting energy of OFHC copper cut by a sharp
+  single-crystal diamond (0 deg rake) at uncut chip thicknesses of about 1-2 um, read from
+  the size-effect curve of D. A. Lucca, R. L. Rhorer, R. Komanduri, "Energy dissipation in
+  the ultraprecision machining of copper", CIRP Annals 40(1) (1991) 69-72 (specific energy
+  rising from about 1 GPa at 10 um to well above 10 GPa at tens of nm). This is a reading
+  of a published curve from memory of the paper, not re-checked in this environment: it is
+  the figure to replace first when a measured force (the waviness paper's Fig. 17, a
+  Kistler 9119AA1 record whose values the text does not give) is available.
+* ``r_t = 0.5``: thrust-to-cutting force ratio of the same experiments at micrometre chip
+  thickness (the ratio rises towards and above 1 only well below 1 um), same source and the
+  same caveat.
+* ``r_n = 1 mm``: nose radius of a round-nose diamond typical of ultra-precision
+  fly-cutting; the waviness paper does not state its tool's radius (an assumption).
+
+The resulting forces (0.4 N cutting, 0.2 N thrust at 280 rpm) are consistent with the
+ambient paper's remark (sec. 3.4) that the cutting force "is only a few Newtons".
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from scenarios import reference as ref
+
+__all__ = ["ForceModel", "CuttingConditions", "engagement_half_angle", "pulse_train"]
+
+
+@dataclass(frozen=True)
+class CuttingConditions:
+    """Fly-cutting conditions (defaults: waviness paper sec. 3.1-3.2).
+
+    Attributes
+    ----------
+    rpm : float  [1/min]
+    head_radius : float  [m]   radius of the tool path (650 mm head diameter / 2)
+    workpiece_radius : float  [m]
+    feed_rate : float  [m/s]   table feed (12 mm/min)
+    depth_of_cut : float  [m]
+    """
+
+    rpm: float = 280.0
+    head_radius: float = ref.HEAD_DIAMETER_MM / 2 * 1e-3
+    workpiece_radius: float = ref.WORKPIECE_DIAMETER_MM / 2 * 1e-3
+    feed_rate: float = ref.FEED_MM_PER_MIN * 1e-3 / 60.0
+    depth_of_cut: float = ref.DEPTH_OF_CUT_M
+
+    def __post_init__(self):
+        for name in ("rpm", "head_radius", "workpiece_radius", "feed_rate", "depth_of_cut"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"cutting conditions: {name} must be finite and > 0, got {v!r}")
+        if self.workpiece_radius >= self.head_radius:
+            raise ValueError("cutting conditions: the workpiece radius must be below the "
+                             "head radius (the tool must leave the workpiece each turn)")
+
+    @property
+    def omega(self) -> float:
+        """Spindle angular speed [rad/s]."""
+        return self.rpm * 2 * np.pi / 60.0
+
+    @property
+    def period(self) -> float:
+        """One revolution [s]."""
+        return 60.0 / self.rpm
+
+    @property
+    def feed_per_rev(self) -> float:
+        """Feed per revolution ``f_r`` [m]."""
+        return self.feed_rate * self.period
+
+    @property
+    def tangential_speed(self) -> float:
+        """Tool speed ``v = N pi D / 60`` [m/s] (waviness paper eq. 28)."""
+        return self.omega * self.head_radius
+
+
+@dataclass(frozen=True)
+class ForceModel:
+    """Specific-energy force model (figures and sources: module docstring).
+
+    Attributes
+    ----------
+    specific_energy : float  [J/m^3]
+    thrust_ratio : float  [1]
+    nose_radius : float  [m]
+    """
+
+    specific_energy: float = 2.5e9
+    thrust_ratio: float = 0.5
+    nose_radius: float = 1e-3
+
+    def __post_init__(self):
+        for name in ("specific_energy", "thrust_ratio", "nose_radius"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"force model: {name} must be finite and > 0, got {v!r}")
+
+    def forces(self, cond: CuttingConditions, theta=0.0):
+        """Cutting and thrust force [N] at arc angle ``theta`` [rad] (0: arc middle)."""
+        area = cond.feed_per_rev * cond.depth_of_cut * np.cos(theta)
+        fc = self.specific_energy * area
+        return fc, self.thrust_ratio * fc
+
+    def chip_geometry(self, cond: CuttingConditions) -> dict:
+        """Chip cross-section [m^2], engaged edge length [m], mean and maximum uncut chip
+        thickness [m] and feed-mark cusp height [m] at the arc middle."""
+        f, a, r = cond.feed_per_rev, cond.depth_of_cut, self.nose_radius
+        area = f * a
+        width = np.sqrt(2 * r * a - a * a) + f / 2
+        return {"area_m2": area, "engaged_edge_m": width, "mean_thickness_m": area / width,
+                "max_thickness_m": f * np.sqrt(2 * r * a - a * a) / r,
+                "cusp_height_m": f * f / (8 * r)}
+
+
+def engagement_half_angle(cond: CuttingConditions, x0: float = 0.0) -> float:
+    """Half the arc angle [rad] the tool spends over the workpiece disc.
+
+    The arc (radius ``R``) crosses the workpiece's y = 0 line at ``x = x0`` (workpiece
+    frame, centre at the origin); its centre (the spindle axis) is at ``(x0 - R, 0)``.
+    A point ``theta`` of the arc is inside the disc of radius ``r_w`` when
+    ``a^2 + R^2 + 2 a R cos(theta) <= r_w^2`` with ``a = x0 - R``. Returns 0 when the arc
+    misses the disc.
+    """
+    R, rw = cond.head_radius, cond.workpiece_radius
+    a = x0 - R
+    if abs(x0) >= rw:
+        return 0.0
+    c = (rw * rw - a * a - R * R) / (2 * a * R)
+    return float(np.arccos(np.clip(c, -1.0, 1.0)))
+
+
+def pulse_train(t, cond: CuttingConditions, model: ForceModel = ForceModel(), *,
+                x0: float = 0.0, phase: float = 0.5):
+    """Tool-tip force [N] of the fly-cutting pulse train, one pulse per revolution.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)  [s]
+    cond, model : CuttingConditions, ForceModel
+    x0 : float  [m]
+        Where the arc crosses the workpiece's centre line (0: through the centre).
+    phase : float
+        The middle of each pulse is at ``(k + phase) T`` (``T`` one revolution).
+
+    Returns
+    -------
+    F : ndarray, shape (n, 3)
+        ``Fx, Fy, Fz`` on the tool in the model's frame: the tool moves along -y at
+        ``theta = 0`` (docs/ufcmt_model.md sec. 5), so the cutting force on it is
+        ``F_c (-sin theta, cos theta, 0)``; the thrust is ``+z``.
+    theta : ndarray, shape (n,)  [rad]
+        Arc angle of the tool relative to the pulse middle, NaN out of the cut.
+    """
+    t = np.asarray(t, float)
+    T = cond.period
+    th_e = engagement_half_angle(cond, x0)
+    tau = (t / T - phase + 0.5) % 1.0 - 0.5          # in revolutions, 0 at the pulse middle
+    theta = -2 * np.pi * tau                          # tool angle decreases with time
+    inside = np.abs(theta) <= th_e
+    fc, ft = model.forces(cond, theta)
+    F = np.zeros((t.size, 3))
+    F[:, 0] = np.where(inside, -fc * np.sin(theta), 0.0)
+    F[:, 1] = np.where(inside, fc * np.cos(theta), 0.0)
+    F[:, 2] = np.where(inside, ft, 0.0)
+    return F, np.where(inside, theta, np.nan)

@@ -1,0 +1,109 @@
+"""Scenario ``cutting``: force model, FMU = library, the holder-mode peak, the CLI."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from scenarios import reference as ref
+from scenarios.cutting import run_cutting, write_outputs
+from scenarios.engine import model_to_table3_mode, table3_to_model_mode
+from scenarios.force import CuttingConditions, ForceModel, engagement_half_angle, pulse_train
+
+
+def test_force_model_is_specific_energy_times_chip_section():
+    c = CuttingConditions(rpm=280.0)
+    m = ForceModel()
+    # feed per revolution 12 mm/min / 280 rpm = 42.857 um; A = f a_p
+    assert c.feed_per_rev == pytest.approx(12e-3 / 280.0, rel=1e-12)
+    fc, ft = m.forces(c)
+    assert fc == pytest.approx(m.specific_energy * 12e-3 / 280.0 * 4e-6, rel=1e-12)
+    assert ft == pytest.approx(m.thrust_ratio * fc, rel=1e-12)
+    # the ambient paper (3.4): the cutting force "is only a few Newtons"
+    assert 0.01 < fc < 5.0
+
+
+def test_tool_is_in_the_workpiece_about_the_papers_0_01_s():
+    c = CuttingConditions(rpm=280.0)
+    # eq. 28 at 280 rpm: the paper's 9524.7 mm/s is N pi D / 60 with pi taken as 3.14
+    # (3.14 * 650 * 280 / 60 = 9524.67); with pi it is 9529.5 mm/s, 0.05 % more
+    assert 3.14 * 650.0 * 280.0 / 60.0 == pytest.approx(ref.TANGENTIAL_SPEED_280_MM_S, abs=0.05)
+    assert c.tangential_speed * 1e3 == pytest.approx(np.pi * 650.0 * 280.0 / 60.0, rel=1e-12)
+    th = engagement_half_angle(c)
+    t_cut = 2 * th / c.omega
+    # a 100 mm chord at 9.52 m/s is 0.0105 s; the paper says "only 0.01 s" (one digit)
+    assert t_cut == pytest.approx(ref.CUT_TIME_PER_REV_280_S, rel=0.1)
+    # the arc's ends are on the workpiece's edge
+    R, rw = c.head_radius, c.workpiece_radius
+    x = -R + R * np.cos(th)
+    assert np.hypot(x, R * np.sin(th)) == pytest.approx(rw, rel=1e-12)
+    # one pulse per revolution, as long as the cut
+    dt = 1e-5
+    t = np.arange(int(3 * c.period / dt)) * dt
+    F, _ = pulse_train(t, c)
+    on = F[:, 2] > 0
+    assert np.count_nonzero(np.diff(on.astype(int)) == 1) == 3
+    assert np.count_nonzero(on) * dt / 3 == pytest.approx(t_cut, abs=2 * dt)
+
+
+@pytest.fixture(scope="module")
+def both_engines(scenario_fmu):
+    kw = dict(n_rev=2, dt=1e-4)
+    return (run_cutting(280.0, engine="fmu", fmu=scenario_fmu, **kw),
+            run_cutting(280.0, engine="library", **kw))
+
+
+def test_fmu_and_library_agree(both_engines):
+    a, b = both_engines
+    for name in ("tip_rel_z", "tip_acc_z", "tip_rel_y"):
+        ya, yb = a.response.y[name], b.response.y[name]
+        # both apply the exact ZOH discretisation of the same state space (docs/fmu.md:
+        # 1e-11 of the peak); 1e-9 leaves room for round-off over 4300 steps
+        assert np.max(np.abs(ya - yb)) <= 1e-9 * np.max(np.abs(yb)), name
+    assert a.peaks_hz == b.peaks_hz
+    assert [m["model_mode"] for m in a.modes] == [m["model_mode"] for m in b.modes]
+    # the FMU's calculated mode frequencies are the library's
+    np.testing.assert_allclose(a.response.modes_hz, b.response.modes_hz[:len(a.response.modes_hz)],
+                               rtol=1e-6)
+
+
+def test_dominant_peak_is_the_tool_holder_mode(both_engines):
+    res = both_engines[0]
+    holder = table3_to_model_mode(17)             # Table 3 mode 17: tool holder along z
+    assert model_to_table3_mode(holder) == 17
+    assert len(res.peaks_hz) == 3
+    assert all(ref_lo <= f <= ref_hi for f in res.peaks_hz for ref_lo, ref_hi in [(100, 1200)])
+    top = res.modes[0]
+    assert top["model_mode"] == holder and top["kind"] == "resonance"
+    f_mode = res.response.modes_hz[holder - 1]
+    # the strongest line lies in the holder mode's half-power band (zeta 0.02) widened by
+    # two bins of the one-revolution spectrum (4.67 Hz at 280 rpm)
+    assert abs(res.peaks_hz[0] - f_mode) <= 0.02 * f_mode + 2 * res.info["spectrum_resolution_hz"]
+    # the paper's 948.5 Hz holder peak (Table 4): the model's holder mode is 977.7 Hz
+    # (docs/ufcmt_model.md sec. 11); within 5 %
+    assert res.peaks_hz[0] == pytest.approx(ref.CUTTING_PEAKS_280_HZ[2], rel=0.05)
+    # three different modes
+    assert len({m["model_mode"] for m in res.modes}) == 3
+
+
+def test_outputs_written(both_engines, tmp_path):
+    doc = write_outputs(both_engines[1], tmp_path)
+    for f in doc["files"]:
+        assert (tmp_path / f).stat().st_size > 0
+    data = np.loadtxt(tmp_path / doc["files"][0], delimiter=",", skiprows=1)
+    assert data.shape[1] == 6 and np.all(np.isfinite(data))
+    assert json.loads((tmp_path / "cutting_280rpm.json").read_text())["rpm"] == 280.0
+
+
+def test_cli_prints_one_json_document(tmp_path, scenario_fmu):
+    p = subprocess.run([sys.executable, "-m", "mstmm.cli", "scenario", "cutting", "--out",
+                        str(tmp_path), "--json", "--rpm", "360", "--n-rev", "2",
+                        "--fmu", str(scenario_fmu)], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    doc = json.loads(p.stdout)
+    assert doc["rpm"] == 360.0 and doc["engine"] == "fmu"
+    for key in ("dominant_frequencies_hz", "modes", "force_amplitude_n"):
+        assert key in doc
+    assert (tmp_path / "cutting_360rpm.png").stat().st_size > 0
