@@ -75,6 +75,29 @@ def _cmd_surface(args):
     return 0
 
 
+def _cmd_improvement(args):
+    from scenarios import reference as ref
+    from scenarios.improvement import run_improvement, write_outputs
+    fmu = _fmu(args)
+    rpm = (args.rpm or [280.0])[0]
+    res = run_improvement(rpm, k_before=args.k_before, k_after=args.k_after,
+                          n_positions=args.positions, n_rev=args.n_rev, dt=args.dt,
+                          grid=args.grid * 1e-3, engine=args.engine, fmu=fmu,
+                          progress=not args.no_progress)
+    d = write_outputs(res, args.out)
+    lines = [f"hinge 30 k_z {d['hinge30_k_z_before_n_m']:.3g} -> {d['hinge30_k_z_after_n_m']:.3g}"
+             f" N/m ({d['engine']}, {rpm:g} rpm)",
+             f"  mode 17 (model mode {d['holder_model_mode']}): {d['mode17_before_hz']:.2f} -> "
+             f"{d['mode17_after_hz']:.2f} Hz (paper: {ref.MODE17_PAPER_BEFORE_HZ} -> withheld)",
+             f"  tool-tip displacement p-p in the cut: {d['tip_rel_z_pv_in_cut_before_nm']:.2f} "
+             f"-> {d['tip_rel_z_pv_in_cut_after_nm']:.2f} nm",
+             f"  PV in PSD1: {d['pv_before_nm']:.2f} -> {d['pv_after_nm']:.2f} nm "
+             f"({d['pv_change_pct']:+.1f} %; paper {ref.PV_PSD1_SIMULATED_NM} -> "
+             f"{ref.PV_PSD1_IMPROVED_NM} nm, {d['paper_pv_change_pct']:+.1f} %)"]
+    _emit(args, d, lines)
+    return 0
+
+
 def _cmd(args):
     logging.basicConfig(level=logging.INFO, stream=sys.stderr,
                         format="%(levelname)s %(name)s: %(message)s")
@@ -83,7 +106,8 @@ def _cmd(args):
     return COMMANDS[args.name](args)
 
 
-COMMANDS = {"cutting": _cmd_cutting, "surface": _cmd_surface}
+COMMANDS = {"cutting": _cmd_cutting, "surface": _cmd_surface,
+            "improvement": _cmd_improvement}
 
 
 def register(subparsers):
@@ -107,5 +131,9 @@ def register(subparsers):
                    help="surface: chords simulated across the workpiece (default 5)")
     p.add_argument("--grid", type=float, default=0.25,
                    help="surface: height-map spacing [mm] (default 0.25)")
+    p.add_argument("--k-before", type=float, default=9.5e7,
+                   help="improvement: hinge 30 k_z before [N/m] (waviness paper sec. 5)")
+    p.add_argument("--k-after", type=float, default=1.2e8,
+                   help="improvement: hinge 30 k_z after [N/m] (waviness paper sec. 5)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd)
