@@ -98,6 +98,19 @@ def _cmd_improvement(args):
     return 0
 
 
+def _cmd_bending(args):
+    import numpy as np
+    from scenarios.bending import run_bending, write_outputs
+    rpm = np.array(args.rpm) if args.rpm else None
+    d = write_outputs(run_bending(rpm, n=args.sections), args.out)
+    lines = [f"centrifugal bending (FDM, {d['sections']} sections; max difference to the closed "
+             f"form {d['max_rel_difference']:.1e}):"]
+    lines += [f"  {r:g} rpm: tool-tip offset along z {z * 1e6:.4f} um" for r, z in
+              zip(d["rpm"], d["tip_offset_z_fdm_m"])]
+    _emit(args, d, lines)
+    return 0
+
+
 def _cmd(args):
     logging.basicConfig(level=logging.INFO, stream=sys.stderr,
                         format="%(levelname)s %(name)s: %(message)s")
@@ -107,7 +120,7 @@ def _cmd(args):
 
 
 COMMANDS = {"cutting": _cmd_cutting, "surface": _cmd_surface,
-            "improvement": _cmd_improvement}
+            "improvement": _cmd_improvement, "bending": _cmd_bending}
 
 
 def register(subparsers):
@@ -135,5 +148,7 @@ def register(subparsers):
                    help="improvement: hinge 30 k_z before [N/m] (waviness paper sec. 5)")
     p.add_argument("--k-after", type=float, default=1.2e8,
                    help="improvement: hinge 30 k_z after [N/m] (waviness paper sec. 5)")
+    p.add_argument("--sections", type=int, default=130,
+                   help="bending: FDM sections from the head's centre to its rim (130)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd)
