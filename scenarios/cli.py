@@ -111,6 +111,31 @@ def _cmd_bending(args):
     return 0
 
 
+def _cmd_ambient(args):
+    from scenarios.ambient import run_ambient, write_outputs
+    fmu = _fmu(args)
+    try:
+        res = run_ambient(args.record, duration=args.duration, settle_s=args.settle,
+                          engine=args.engine, fmu=fmu, progress=not args.no_progress)
+    except ValueError as err:
+        print(f"ufcmt scenario ambient: {err}", file=sys.stderr)
+        return 2
+    d = write_outputs(res, args.out)
+    p = d["paper"]
+    lines = [f"ambient vibration ({d['engine']}, {d['duration_s']:g} s, record {d['record']}):",
+             f"  tool-tip acc RMS: without {d['rms_without_isolation']:.4f}, with "
+             f"{d['rms_with_isolation']:.4f} m/s^2 ({-d['rms_reduction_pct']:+.1f} %; paper "
+             f"{p['rms_without_isolation']} -> {p['rms_with_isolation']}, -41.1 %)",
+             f"  tool-tip acc max: without {d['max_without_isolation']:.4f}, with "
+             f"{d['max_with_isolation']:.4f} m/s^2 ({-d['max_reduction_pct']:+.1f} %; paper "
+             f"{p['max_without_isolation']} -> {p['max_with_isolation']}, -32.0 %)",
+             f"  tool tip relative to the workpiece, max: "
+             f"{d['tip_rel_z_max_without_isolation_m'] * 1e9:.2f} -> "
+             f"{d['tip_rel_z_max_with_isolation_m'] * 1e9:.2f} nm"]
+    _emit(args, d, lines)
+    return 0
+
+
 def _cmd(args):
     logging.basicConfig(level=logging.INFO, stream=sys.stderr,
                         format="%(levelname)s %(name)s: %(message)s")
@@ -120,7 +145,8 @@ def _cmd(args):
 
 
 COMMANDS = {"cutting": _cmd_cutting, "surface": _cmd_surface,
-            "improvement": _cmd_improvement, "bending": _cmd_bending}
+            "improvement": _cmd_improvement, "bending": _cmd_bending,
+            "ambient": _cmd_ambient}
 
 
 def register(subparsers):
@@ -150,5 +176,11 @@ def register(subparsers):
                    help="improvement: hinge 30 k_z after [N/m] (waviness paper sec. 5)")
     p.add_argument("--sections", type=int, default=130,
                    help="bending: FDM sections from the head's centre to its rim (130)")
+    p.add_argument("--record", help="ambient: ground-acceleration CSV (time [s], acceleration "
+                                    "[m/s^2]; default the shipped synthetic record)")
+    p.add_argument("--duration", type=float, default=12.0,
+                   help="ambient: length of the synthesised excitation [s] (12)")
+    p.add_argument("--settle", type=float, default=2.0,
+                   help="ambient: start-up transient left out of the statistics [s] (2)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd)

@@ -32,7 +32,8 @@ __all__ = ["INPUTS", "FMAX_HZ", "TimeResponse", "run", "ensure_fmu", "mode_frequ
 
 INPUTS = ("Fx", "Fy", "Fz", "ag_x", "ag_y", "ag_z")
 FMAX_HZ = 2000.0           # retained modes, as `ufcmt fmu build` (docs/fmu.md)
-PARAM_FMI = {"30.k_z": "hinge30.k_z"}
+TUNABLES = ("30.k_z", "44.k_z")   # the holder clamp (improvement), the pads (ambient)
+PARAM_FMI = {"30.k_z": "hinge30.k_z", "44.k_z": "hinge44.k_z"}
 
 
 @dataclass
@@ -61,6 +62,12 @@ class TimeResponse:
 def ufcmt_system():
     from mstmm.modelfile import default_model_path, load_model
     return load_model(default_model_path())
+
+
+def ufcmt_system_param(path: str) -> float:
+    """Value of a structural parameter (``"44.k_z"``) of the bundled model [SI]."""
+    from mstmm.parameters import get_parameter
+    return get_parameter(ufcmt_system(), path)
 
 
 def table3_to_model_mode(k: int) -> int:
@@ -106,19 +113,19 @@ def mode_frequencies(params=None) -> np.ndarray:
 
 
 def ensure_fmu(fmu=None, out_dir=None) -> Path:
-    """Path of a UFCMT FMU with ``hinge30.k_z`` tunable: ``fmu`` if given, else
-    ``out_dir/UFCMT.fmu``, built (about 5 s) when missing."""
+    """Path of a UFCMT FMU: ``fmu`` if given, else ``out_dir/UFCMT.fmu``, built (about
+    5 s, ``ufcmt fmu build --tunable 30.k_z --tunable 44.k_z``) when missing."""
     if fmu is not None:
         p = Path(fmu)
         if not p.is_file():
             raise FileNotFoundError(f"FMU {p} does not exist (build it with "
-                                    "`ufcmt fmu build --tunable 30.k_z`)")
+                                    "`ufcmt fmu build --tunable 30.k_z --tunable 44.k_z`)")
         return p
     p = Path(out_dir or ".") / "UFCMT.fmu"
     if not p.is_file():
         from fmu_src.build import build_fmu
         log.info("building %s", p)
-        build_fmu(output=p, tunables=["30.k_z"], fmax_hz=FMAX_HZ, crosscheck=False)
+        build_fmu(output=p, tunables=list(TUNABLES), fmax_hz=FMAX_HZ, crosscheck=False)
     return p
 
 
@@ -189,7 +196,7 @@ def _run_fmu(fmu, dt, t, U, outputs, params, progress, desc):
     missing = [p for p in params if PARAM_FMI.get(p, p) not in vr]
     if missing:
         raise ValueError(f"the FMU {fmu} has no parameter for {missing} (build it with "
-                         "`ufcmt fmu build --tunable 30.k_z`)")
+                         "`ufcmt fmu build --tunable 30.k_z --tunable 44.k_z`)")
     in_vr = [vr[n] for n in INPUTS]
     out_vr = [vr[o] for o in outputs]
     n_modes_vr = vr.get("n_modes")
