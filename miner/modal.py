@@ -30,7 +30,7 @@ import numpy as np
 import scipy.linalg
 
 from .model import Q_LABELS, Q_NAMES, generated_model
-from .params import STIFFNESSES, MinerParams, q_operating
+from .params import STIFFNESSES, MinerParams
 from .simulate import prepare
 
 #: thesis Table 1 (case 64) [Hz]; Tables 2-4 in miner/data/thesis_reference.toml
@@ -207,14 +207,12 @@ def mstmm_model_text(par: MinerParams) -> str:
     m2, m3 = v["m2"], v["m3"]
     cm = (m2 * O2 + m3 * O3) / (m2 + m3)
     # T frame at the operating point: T = B (tw = 0); columns in N
-    Bx = math.cos(par.swing) * Px - math.sin(par.swing) * np.cross(Px, Dy)
     Tm = np.stack([np.cross(Dy, Bz), Dy, Bz], axis=1)
     I_boom = Tm @ np.diag([v["I11"], v["I2"], v["I12"]]) @ Tm.T
     I_wheel = Tm @ np.diag([v["I30"], 0.0, v["I30"]]) @ Tm.T
     I = I_boom + I_wheel
     for m, r in ((m2, O2 - cm), (m3, O3 - cm)):
         I = I + m * (np.dot(r, r) * np.eye(3) - np.outer(r, r))
-    del Bx
     inf = float("inf")
     rows = lambda M: "[" + ", ".join(_vec(r) for r in M) + "]"      # noqa: E731
     lines = [

@@ -19,8 +19,8 @@ whole parameter study can be integrated at once.
 
 References
 ----------
-K. Tsiftsis (?) / KTH, "Mobile miner load model", master thesis, TRITA SCI-GRU 2020:272,
-section 6.4-6.6, eq. (4)-(10) and appendix 10.1.
+"Mobile miner load model", master thesis, KTH, TRITA SCI-GRU 2020:272, section 6.4-6.6,
+eq. (4)-(10) and appendix 10.1.
 """
 
 from __future__ import annotations
@@ -34,8 +34,6 @@ import sys
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-
-import numpy as np
 
 log = logging.getLogger(__name__)
 
@@ -254,11 +252,16 @@ def generate_source() -> str:
 def generated_model() -> GeneratedModel:
     """The generated functions, derived once and cached on disk.
 
-    The cache key is the hash of this file and the sympy version, so any change of the
-    derivation regenerates the code (``MINER_CACHE_DIR`` overrides the cache directory).
+    The cache key is the hash of the derivation's and the code generator's source, the
+    coordinate/parameter names and the sympy version, so any change of the derivation
+    regenerates the code, and a docstring edit elsewhere does not (``MINER_CACHE_DIR``
+    overrides the cache directory).
     """
+    import inspect
     import sympy
-    key = hashlib.sha256(Path(__file__).read_bytes() + sympy.__version__.encode()).hexdigest()[:16]
+    basis = "".join(inspect.getsource(f) for f in (_derive, _codegen, generate_source))
+    basis += repr((Q_NAMES, P_NAMES, LOAD_NAMES)) + sympy.__version__
+    key = hashlib.sha256(basis.encode()).hexdigest()[:16]
     path = _cache_dir() / f"miner_model_{key}.py"
     if path.exists():
         src = path.read_text()

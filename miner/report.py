@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import math
 import tomllib
 from pathlib import Path
 
 import numpy as np
 
 from .params import DATA_DIR
-from .simulate import CHANNELS, CHANNEL_UNITS
+from .simulate import CHANNELS
 
 
 def thesis_reference() -> dict:

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .fatigue import WOHLER_EXPONENT, dels
+from .fatigue import dels
 from .loads import new_layout, reference_layout
 from .params import DAMPINGS, STIFFNESSES, load_params
 from .simulate import CHANNELS, prepare, simulate
@@ -169,8 +169,7 @@ def run_study(study: int, *, n_cases: int | None = None, out_dir: str | Path = "
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     cases = study_cases(study, n_cases)
-    nw = workers or (2 if scheduler is None else 2)
-    nw = min(nw, os.cpu_count() or 1)
+    nw = min(workers or 2, os.cpu_count() or 1)   # default: the 2 cores of the target machine
     if batch is None:
         # one batch per worker: the generated code's cost per call is mostly numpy's
         # per-operation overhead, so bigger batches are cheaper per case (see

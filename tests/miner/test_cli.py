@@ -1,8 +1,6 @@
 """ufcmt miner CLI: one JSON document on stdout, clear errors for bad parameter files."""
 
 import json
-import subprocess
-import sys
 
 import pytest
 

@@ -3,7 +3,6 @@
 import math
 
 import numpy as np
-import pytest
 from scipy.integrate import solve_ivp
 
 from miner.model import P_NAMES, Q_NAMES, generated_model

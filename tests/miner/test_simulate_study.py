@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 
 from miner.fatigue import dels
-from miner.params import load_params
 from miner.simulate import CHANNELS, prepare, simulate
 from miner.studies import run_study, study_cases
 
