@@ -41,6 +41,7 @@ def load_spec(path):
         upper = 3.0
         note = "why uncertain; why these bounds"
         regularise = true              # false: the prior value is only a start value
+        start_from = [3]               # (a start value) the test modes it was set from
         [[shape]]
         mode = 12                      # test mode number
         body = 33                      # an element id, or a list (beams: all nodes)
@@ -66,9 +67,15 @@ def load_spec(path):
             if not isinstance(reg, bool):
                 raise ModelError(f"must be true or false, got {reg!r}", element=where,
                                  field="regularise", source=str(path))
+            start_from = t.get("start_from", [])
+            if not (isinstance(start_from, list)
+                    and all(isinstance(m, int) and not isinstance(m, bool) and m >= 1
+                            for m in start_from)):
+                raise ModelError(f"must be a list of test mode numbers, got {start_from!r}",
+                                 element=where, field="start_from", source=str(path))
             params.append(Parameter(str(t["name"]), targets, float(t.get("lower", 0.2)),
                                     float(t.get("upper", 5.0)), str(t.get("note", "")),
-                                    anchor, regularise=reg))
+                                    anchor, regularise=reg, start_from=tuple(start_from)))
         except ModelError as err:
             raise err.with_source(str(path)) from None
         except (KeyError, TypeError, ValueError, IndexError) as err:

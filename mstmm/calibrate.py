@@ -18,12 +18,13 @@ shape targets, eigenvector sensitivities (Nelson's bordered system).  About 150
 evaluations instead of ~1600 eigen solves of a finite-difference Jacobian
 (``benchmarks/bench_calibrate.py``).
 
-Mode pairing cannot swap modes: the first ``n`` model modes are paired in order with the
-``n`` measured ones (a one-sided penalty keeps every other mode above the band); after
+Mode pairing: each measured mode is paired with a model mode (``pairing``; default the
+first ``n`` in order), modes declared ``unmeasured`` may stay in the band, and a one-sided
+penalty keeps every other mode above it.  Within a round the pairing is by index; after
 each round of least squares the shapes are tracked by mass-weighted MAC against the
-previous round's (Hungarian assignment on MAC and frequency proximity) and a round
-whose modes changed places is rejected.  The MAC of every final mode with its prior
-shape is reported.  The
+previous round's (Hungarian assignment on MAC and frequency proximity), and where modes
+changed places the pairing follows the shapes for the next round.  The MAC of every
+final mode with its prior shape is reported.  The
 inner eigen solver is the global formulation (:mod:`mstmm.global_form`, beams as finite
 elements), which gives shapes for the MAC; the transfer-matrix frequencies of the result
 are computed afterwards and reported next to them.
@@ -50,6 +51,8 @@ from scipy.linalg import lu_factor, lu_solve
 from scipy.optimize import least_squares, linear_sum_assignment
 
 from mstmm.calib_report import MAC_MIN, CalibrationResult, identifiability
+from mstmm.calib_shapes import (SHAPE_MARGIN, ShapeTarget, _fraction, _shape_mask,  # noqa: F401
+                                mac)
 from mstmm.elements import Beam, Hinge, ModelError, RigidBody, realizability_margins
 from mstmm.global_form import GlobalModel
 from mstmm.reduction import Triplets
@@ -88,6 +91,11 @@ class Parameter:
         prior value is only a start value (set near a measured frequency, not from
         geometry, material data or the papers): pulling toward it would fit the test
         twice.
+    start_from : tuple of int
+        For a start value: the test modes it was set from.  A held-out fold that leaves
+        out one of them and cannot determine this factor returns the start value, i.e.
+        the held-out mode's own measurement: not a genuine prediction
+        (:mod:`mstmm.crossval`).  Empty for a start value: set from every mode.
     """
 
     name: str
@@ -97,6 +105,7 @@ class Parameter:
     note: str = ""
     anchor: Optional[tuple] = None
     regularise: bool = True
+    start_from: tuple = ()
 
     def __post_init__(self):
         if not (0 < self.lower <= 1.0 <= self.upper):
@@ -194,8 +203,6 @@ def apply(system, params, theta):
     return system.replace(elements=tuple(by_id[e.id] for e in system.elements))
 
 
-_DOF_DIRS = {"r_x": "x", "r_y": "y", "r_z": "z",
-             "theta_x": "rx", "theta_y": "ry", "theta_z": "rz"}
 
 
 def _modes(system, n, beam_elements):
@@ -459,83 +466,6 @@ class _Evaluator:
                     M.add_coo((r[rot], c[rot], val[rot]))
                 dM.extend(M)
         return dK, dM
-
-
-#: the fit's shape penalties aim this far (in kinetic-energy fraction) inside each target,
-#: since a penalty only approaches its limit; the verdict uses the target itself
-SHAPE_MARGIN = 0.01
-
-
-@dataclass(frozen=True)
-class ShapeTarget:
-    """Test mode ``mode`` (1-based; its model mode is the one paired with it) must carry
-    at least ``min_fraction`` and at most ``max_fraction`` of its kinetic energy in
-    ``body`` along/about ``directions`` (``x y z rx ry rz``), e.g. waviness paper 3.3:
-    mode 12 = the fly-cutting head moving along z.  ``body`` is an element id or a tuple
-    of them (rigid bodies and beams: a beam counts with all its nodes), e.g. the whole
-    head (hub and arms).  A penalty ``weight * (shortfall or excess)`` steers the fit;
-    the final model must meet the target (a constraint)."""
-
-    mode: int
-    body: object
-    directions: tuple
-    min_fraction: float = 0.0
-    weight: float = 1.0
-    max_fraction: float = 1.0
-
-    def __post_init__(self):
-        ids = (self.body,) if isinstance(self.body, (int, np.integer)) else tuple(self.body)
-        if not ids or not all(isinstance(b, (int, np.integer)) for b in ids):
-            raise ModelError(f"must be an element id or a list of them, got {self.body!r}",
-                             element=f"shape target of mode {self.mode}", field="body")
-        object.__setattr__(self, "body", int(ids[0]) if len(ids) == 1 else
-                           tuple(int(b) for b in ids))
-        if not (0.0 <= self.min_fraction <= self.max_fraction <= 1.0):
-            raise ModelError(f"need 0 <= min_fraction <= max_fraction <= 1, got "
-                             f"{self.min_fraction}, {self.max_fraction}",
-                             element=f"shape target of mode {self.mode}",
-                             field="min_fraction")
-        if self.mode < 1:
-            raise ModelError(f"mode numbers start at 1, got {self.mode}",
-                             element=f"shape target of mode {self.mode}", field="mode")
-
-    def violation(self, q, margin: float = 0.0) -> float:
-        """``max(0, min - q) + max(0, q - max)`` (0 when met); the fit's penalty aims
-        ``margin`` inside the limits, so that the target is met, not just approached."""
-        lo = min(self.min_fraction + margin, 1.0) if self.min_fraction > 0 else 0.0
-        hi = max(self.max_fraction - margin, 0.0) if self.max_fraction < 1 else 1.0
-        return max(0.0, lo - q) + max(0.0, q - hi)
-
-    def describe(self) -> str:
-        lim = [f">= {self.min_fraction:.0%}"] if self.min_fraction > 0 else []
-        lim += [f"<= {self.max_fraction:.0%}"] if self.max_fraction < 1 else []
-        return " and ".join(lim) or "any"
-
-
-def _shape_mask(labels, body, directions):
-    """DOFs of ``body`` (an id or a tuple of ids; a beam with all its nodes) along
-    ``directions``; labels are ``body <id> <dof>`` or ``beam <id> node <k> <dof>``."""
-    ids = {body} if isinstance(body, (int, np.integer)) else set(body)
-    mask = np.zeros(len(labels), bool)
-    for i, lab in enumerate(labels):
-        parts = lab.split()
-        if (len(parts) == 3 and parts[0] == "body") or (len(parts) == 5 and parts[0] == "beam"):
-            if int(parts[1]) in ids and _DOF_DIRS.get(parts[-1]) in directions:
-                mask[i] = True
-    return mask
-
-
-def _fraction(V, W, i, mask):
-    ke = V[:, i] * W[:, i]
-    return float(ke[mask].sum() / ke.sum())
-
-
-def mac(Va, Wa, Vb, Wb) -> np.ndarray:
-    """Mass-weighted MAC ``(a^T M b)^2 / ((a^T M a)(b^T M b))``, shape (n_a, n_b)."""
-    num = (Va.T @ Wb) ** 2
-    da = np.einsum("ij,ij->j", Va, Wa)
-    db = np.einsum("ij,ij->j", Vb, Wb)
-    return num / np.outer(da, db)
 
 
 #: realizability margins (:func:`mstmm.elements.realizability_margins`) of every body

@@ -10,11 +10,10 @@ badly even when its in-sample fit is good.
 Without mode ``i`` some factor may be undetermined.  The fold then pulls every factor
 toward its prior value (start values too), so that factor stays where the prior put it
 rather than drifting to a bound along a direction no datum sees.  Such a prediction is
-*genuine* only if the factor's prior value has a physical source: when the undetermined
-direction is carried by a start value (a value set near a measured mode, ``regularise =
-false`` in the spec), the "prediction" just returns the start value, which was set from
-the test, so the mode is reported as not genuinely predicted and left out of the
-genuine RMS.
+*genuine* unless the undetermined direction is carried by a start value set from the
+left-out mode itself (``regularise = false`` and ``start_from`` naming that mode in the
+spec): then the "prediction" just returns what that mode's measurement put in, so the
+mode is reported as not genuinely predicted and left out of the genuine RMS.
 
 The folds run in parallel over local processes (:mod:`concurrent.futures`); every
 fold is an independent calibration with single-threaded BLAS (the library's
@@ -143,10 +142,12 @@ def _fit(spec_path, prior_path, leave_out):
     res, _ = calibrate_spec(spec_path, prior_path, leave_out=leave_out,
                             allow_unidentified=True if fold else None,
                             regularise_all=fold)
-    starts = {p.name for p in load_spec(spec_path)["params"] if not p.regularise}
+    # start values set from the left-out mode (no start_from: from every mode)
+    starts = {p.name for p in load_spec(spec_path)["params"] if not p.regularise
+              and (not p.start_from or leave_out in p.start_from)}
     held_by_start = sorted({name for d in res.identifiability_prior.poor
                             for name, c in d.components(DIRECTION_COMPONENT)
-                            if name in starts})
+                            if name in starts}) if fold else []
     return {"mode": leave_out, "theta": res.theta.tolist(),
             "held_by_start_value": held_by_start,
             "genuine": not held_by_start,

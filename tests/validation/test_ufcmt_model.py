@@ -166,19 +166,30 @@ def test_reference_modes_name_the_paired_model_modes(ufcmt):
 
 
 # ------------------------------------------------------------------------- residuals
-def test_table3_in_sample(ufcmt):
-    # RESIDUAL (the fit's own data).  Issue target: every mode within 3 %; met by 17 of
-    # the 18.  Mode 10 (slider along x, -3.7 %) veers with the bridge sway 4.6 % above it
-    # through the bed's pitch, and the fit cannot separate them (docs/ufcmt_model.md 10):
-    # held at 4 % here so that a regression shows, not passed as met.
-    _, res, _, _ = ufcmt
+def _table3_errors(res):
     f = res.frequencies_hz[np.array(MODEL_MODE) - 1]
     test = np.array(TABLE3_TEST_HZ)
-    err = 100 * (f - test) / test
-    others = np.delete(np.abs(err), 9)
-    assert np.all(others < 3.0), err
+    return 100 * (f - test) / test
+
+
+@pytest.mark.xfail(strict=True, reason="issue 9 target missed: mode 10 (slider along x) is "
+                   "-3.7 %; it veers with the bridge sway 4.6 % above it through the bed's "
+                   "pitch and no fitted factor separates them (docs/ufcmt_model.md 10)")
+def test_table3_every_mode_within_3_percent(ufcmt):
+    # RESIDUAL: the issue's target, every Table 3 mode within 3 %
+    err = _table3_errors(ufcmt[1])
+    assert np.all(np.abs(err) < 3.0), err
+
+
+def test_table3_in_sample_regression(ufcmt):
+    # RESIDUAL (the fit's own data), pinned so that a regression shows: 17 of the 18
+    # within the 3 % target and mode 10 at its present -3.7 % (held to 4 %: the target
+    # itself is the strict xfail above); the RMS below the paper's own model's, which is
+    # 2.10 % from its Table 3
+    test = np.array(TABLE3_TEST_HZ)
+    err = _table3_errors(ufcmt[1])
+    assert np.all(np.delete(np.abs(err), 9) < 3.0), err
     assert abs(err[9]) < 4.0, err
-    # and the RMS below the paper's own model's (computed from its Table 3: 2.10 %)
     paper = 100 * np.abs(np.array(TABLE3_PAPER_MSTMM_HZ) - test) / test
     assert np.sqrt(np.mean(paper ** 2)) == pytest.approx(2.10, abs=0.01)
     assert np.sqrt(np.mean(err ** 2)) < np.sqrt(np.mean(paper ** 2))
@@ -194,7 +205,9 @@ def test_fitted_shape_targets(ufcmt):
 
 # ------------------------------------------------------------------------- predictions
 def test_mode_12_rides_on_the_thrust_film(ufcmt):
-    # PREDICTION (waviness paper 3.3, "the fly cutting head is moving along the z-axis";
+    # PREDICTION, weak: given the fit's target (the rotating assembly along z), the thrust
+    # film is its only axial spring (waviness paper 3.3, "the fly cutting head is moving
+    # along the z-axis";
     # ambient Table 1 mode 10, 261.92 Hz, "movement of the cutterhead along the z axis"):
     # the fit constrains the kinetic energy; the strain is not constrained -- the thrust
     # film (hinge 34) must be the most strained element, and the head hub must move along
@@ -206,14 +219,24 @@ def test_mode_12_rides_on_the_thrust_film(ufcmt):
     assert abs(r[2]) > abs(r[0]) and abs(r[2]) > abs(r[1]), r
 
 
-def test_mode_14_is_a_deformation_of_the_head(ufcmt):
-    # PREDICTION (waviness paper 3.3: "the deformation of the fly cutting head"; ambient
-    # Table 1 mode 13, 582.37 Hz, "the transformation of the cutterhead"): the strain
-    # energy lies inside the head (its clamps, arms and joints), not in its bearings or
-    # the machine frame -- the fit's target is on kinetic energy only.  50 %: "mostly".
+def test_mode_14_strain_is_inside_the_head_assembly(ufcmt):
+    # CONSISTENCY CHECK, not a prediction: the fit's target puts the holders' motion in
+    # mode 14, and the clamps are the compliance in series, so the strain energy lies in
+    # the head assembly (clamps, arms, joints) rather than its bearings or the frame.
+    # 50 %: "mostly".
     _, _, _, c = ufcmt
     k = MODEL_MODE[13] - 1
     assert _strain(c[k], HEAD_INTERNAL) > 0.5, c[k].description
+
+
+@pytest.mark.xfail(strict=True, reason="waviness paper 3.3: mode 14 is 'the deformation of "
+                   "the fly cutting head'; in the model the head's own arms carry ~6 % of its "
+                   "strain energy, the holder clamps the rest (docs/ufcmt_model.md 9, 11)")
+def test_mode_14_deforms_the_head_itself(ufcmt):
+    # PREDICTION: the deformation is in the head (hub and arms), not only in the clamps
+    _, _, _, c = ufcmt
+    k = MODEL_MODE[13] - 1
+    assert _strain(c[k], (45, 47, 49, 51, 46, 48, 50, 52)) > 0.5, c[k].description
 
 
 def test_mode_17_deforms_the_clamp_of_the_tool_holder(ufcmt):
@@ -271,15 +294,29 @@ def test_ambient_table1_mode9_bridge_against_bed(ufcmt):
     assert _cm_motion(system, shapes[k], 35)[1][2] * _cm_motion(system, shapes[k], 41)[1][2] < 0
 
 
-@pytest.mark.xfail(strict=True, reason="ambient Table 1 lists 106.75 Hz 'rotation of the "
-                   "UFCMT around x' and 366.74 Hz 'cutterhead and machine tool along z, "
-                   "opposite'; the model has no mode within 5 % of either (its unmeasured "
-                   "modes 13/14 near 330 Hz are the spindle's lateral pair)")
-def test_ambient_table1_modes_absent_from_table3(ufcmt):
-    _, res, _, _ = ufcmt
-    f = res.frequencies_hz
-    for target in (106.75, 366.74):
-        assert np.min(np.abs(f - target) / target) < 0.05, target
+@pytest.mark.parametrize("target", [
+    pytest.param(106.75, marks=pytest.mark.xfail(strict=True, reason="ambient Table 1 lists "
+                 "106.75 Hz 'rotation of the UFCMT around x'; the model has no mode within "
+                 "5 % of it")),
+    pytest.param(366.74, marks=pytest.mark.xfail(strict=True, reason="ambient Table 1 lists "
+                 "366.74 Hz 'cutterhead and machine tool along z, opposite'; the model's "
+                 "nearest modes (13/14, ~330 Hz) are the spindle's lateral pair, 10 % away")),
+])
+def test_ambient_table1_modes_absent_from_table3(ufcmt, target):
+    # PREDICTION: ambient Table 1 modes that Table 3 does not list; one test each, so
+    # that fixing one shows
+    f = ufcmt[1].frequencies_hz
+    assert np.min(np.abs(f - target) / target) < 0.05, target
+
+
+@pytest.mark.xfail(strict=True, reason="ambient Table 1 mode 14 (690.48 Hz) is 'the "
+                   "deformation of the sliding table, the torsion of the lathe bed'; the "
+                   "model's mode paired with Table 3 mode 15 is holder 29 rocking about y on "
+                   "its clamp (the slider and bed carry < 5 % of the energy)")
+def test_ambient_table1_mode14_slider_and_bed(ufcmt):
+    _, _, _, c = ufcmt
+    k = MODEL_MODE[14] - 1
+    assert _share(c[k], (9, 41)) > 0.5, c[k].description
 
 
 @pytest.mark.xfail(strict=True, reason="ambient Table 1 mode 15 (808.58 Hz) is 'the tool "
@@ -311,9 +348,11 @@ def tip_peaks(ufcmt):
 
 
 def test_table4_holder_peak(tip_peaks):
-    # PREDICTION (waviness paper Table 4: 948.5 Hz in the tool-tip acceleration along z
-    # while cutting at 280 rpm): one of the model's three strongest peaks within 5 %
-    # (the modal test's own scatter between Table 3 and Table 4 is 1.3 % for this mode)
+    # PREDICTION, weak (waviness paper Table 4: 948.5 Hz in the tool-tip acceleration along
+    # z while cutting at 280 rpm): one of the model's three strongest peaks within 5 %
+    # (the modal test's own scatter between Table 3 and Table 4 is 1.3 % for this mode).
+    # It is the same physical mode as the fitted Table 3 mode 17; what is predicted is
+    # that this mode dominates the tool tip's response, not its frequency.
     assert np.min(np.abs(tip_peaks - 948.5) / 948.5) < 0.05, tip_peaks
 
 
