@@ -136,6 +136,35 @@ def _cmd_ambient(args):
     return 0
 
 
+def _cmd_sweep(args):
+    from scenarios.sweep import run_scenario_sweep
+    if not args.param or not args.values:
+        print("ufcmt scenario sweep: needs --param NAME and --values V [V ...]", file=sys.stderr)
+        return 2
+    fmu = _fmu(args)
+    table = Path(args.table) if args.table else args.out / f"sweep_{args.param}.csv"
+    try:
+        res = run_scenario_sweep(args.param, args.values, table, engine=args.engine, fmu=fmu,
+                                 surface=args.surface, n_rev=args.n_rev, dt=args.dt,
+                                 rpm=(args.rpm or [280.0])[0], workers=args.workers,
+                                 scheduler=args.scheduler, progress=not args.no_progress)
+    except ValueError as err:
+        print(f"ufcmt scenario sweep: {err}", file=sys.stderr)
+        return 2
+    doc = {"scenario": "sweep", "param": args.param, "table": str(res.table),
+           "computed": res.computed, "skipped": res.skipped, "elapsed_s": res.elapsed_s,
+           "records": res.records}
+    lines = [f"sweep of {args.param}: {len(res.computed)} computed, {len(res.skipped)} from "
+             f"{res.table}"]
+    for r in res.records:
+        lines.append(f"  {r['param']} = {r['value']:.6g}: mode 17 {r['mode17_hz']:.2f} Hz, "
+                     f"peak {r['peak1_hz']:.1f} Hz, tip p-p {r['tip_rel_z_pv_in_cut_nm']:.3f} nm"
+                     + (f", PV {r['pv_psd1_nm']:.3f} nm" if r.get("pv_psd1_nm") not in
+                        (None, "") else ""))
+    _emit(args, doc, lines)
+    return 0
+
+
 def _cmd(args):
     logging.basicConfig(level=logging.INFO, stream=sys.stderr,
                         format="%(levelname)s %(name)s: %(message)s")
@@ -146,7 +175,7 @@ def _cmd(args):
 
 COMMANDS = {"cutting": _cmd_cutting, "surface": _cmd_surface,
             "improvement": _cmd_improvement, "bending": _cmd_bending,
-            "ambient": _cmd_ambient}
+            "ambient": _cmd_ambient, "sweep": _cmd_sweep}
 
 
 def register(subparsers):
@@ -182,5 +211,12 @@ def register(subparsers):
                    help="ambient: length of the synthesised excitation [s] (12)")
     p.add_argument("--settle", type=float, default=2.0,
                    help="ambient: start-up transient left out of the statistics [s] (2)")
+    p.add_argument("--param", help="sweep: rpm, zeta or ELEMENT.FIELD (e.g. 30.k_z)")
+    p.add_argument("--values", type=float, nargs="+", help="sweep: values [SI; rpm in 1/min]")
+    p.add_argument("--table", help="sweep: result table .csv/.jsonl (default "
+                                   "OUT/sweep_PARAM.csv); an existing one is resumed")
+    p.add_argument("--scheduler", help="sweep: Dask scheduler ADDRESS (default: local processes)")
+    p.add_argument("--workers", type=int, help="sweep: local processes (default: CPUs)")
+    p.add_argument("--surface", action="store_true", help="sweep: also the PSD1 PV per case")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd)

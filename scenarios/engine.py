@@ -33,7 +33,7 @@ __all__ = ["INPUTS", "FMAX_HZ", "TimeResponse", "run", "ensure_fmu", "mode_frequ
 INPUTS = ("Fx", "Fy", "Fz", "ag_x", "ag_y", "ag_z")
 FMAX_HZ = 2000.0           # retained modes, as `ufcmt fmu build` (docs/fmu.md)
 TUNABLES = ("30.k_z", "44.k_z")   # the holder clamp (improvement), the pads (ambient)
-PARAM_FMI = {"30.k_z": "hinge30.k_z", "44.k_z": "hinge44.k_z"}
+PARAM_FMI = {"30.k_z": "hinge30.k_z", "44.k_z": "hinge44.k_z", "zeta": "zeta"}
 
 
 @dataclass
@@ -92,7 +92,12 @@ def _system(params):
     from mstmm.parameters import set_parameter
     s = ufcmt_system()
     for path, value in sorted(params.items()):
-        s = set_parameter(s, path, value)
+        if path == "zeta":                       # the modal damping ratio (FMU: ``zeta``)
+            if not 0 <= float(value) < 1:
+                raise ValueError(f"zeta must be in [0, 1), got {value!r}")
+            s = s.replace(modal_damping=float(value))
+        else:
+            s = set_parameter(s, path, value)
     return s
 
 
@@ -187,7 +192,7 @@ def _run_fmu(fmu, dt, t, U, outputs, params, progress, desc):
     # the FMU's Python slave imports ``mstmm`` and ``fmu_src`` by name: importing this
     # project's copies first keeps the FMU's temporary copies out of this process
     # (docs/fmu.md, "Host requirements")
-    import fmu_src  # noqa: F401
+    import fmu_src  # noqa: F401  (kept in sys.modules for the FMU's slave)
     import mstmm  # noqa: F401
     from fmpy.fmi2 import FMU2Slave
     from tqdm import tqdm

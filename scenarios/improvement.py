@@ -25,8 +25,8 @@ import numpy as np
 
 from scenarios import engine as eng
 from scenarios import reference as ref
-from scenarios.cutting import CuttingResult, run_cutting
-from scenarios.surface import SurfaceResult, run_surface
+from scenarios.cutting import run_cutting
+from scenarios.surface import run_surface
 
 __all__ = ["ImprovementResult", "run_improvement", "write_outputs"]
 

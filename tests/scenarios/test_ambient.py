@@ -1,6 +1,5 @@
 """Scenario ``ambient``: record reader, Welch + eq. 34-36, isolation lowering the RMS."""
 
-import json
 import subprocess
 import sys
 

@@ -1,0 +1,55 @@
+"""Scenario ``sweep``: one table, resumable, local processes or a Dask LocalCluster."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from mstmm.sweep import read_table
+from scenarios.sweep import run_scenario_sweep
+
+
+def test_sweep_resumes_from_its_table_and_orders_the_records(tmp_path):
+    table = tmp_path / "k.csv"
+    kw = dict(engine="library", n_rev=1, rpm=360.0, workers=1, progress=False)
+    first = run_scenario_sweep("30.k_z", [9.5e7, 1.2e8], table, **kw)
+    assert len(first.computed) == 2
+    again = run_scenario_sweep("30.k_z", [9.5e7, 1.05e8, 1.2e8], table, **kw)
+    assert len(again.computed) == 1 and len(again.skipped) == 2
+    recs = again.records
+    assert [r["value"] for r in recs] == [9.5e7, 1.05e8, 1.2e8]
+    f = [r["mode17_hz"] for r in recs]
+    assert f[0] < f[1] < f[2]                     # a stiffer clamp raises the holder mode
+    assert len(read_table(table)) == 3
+
+
+def test_sweep_on_a_dask_cluster_equals_the_local_run(tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    kw = dict(engine="library", n_rev=1, rpm=360.0, progress=False)
+    local = run_scenario_sweep("zeta", [0.01, 0.03], tmp_path / "local.jsonl", workers=1, **kw)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        remote = run_scenario_sweep("zeta", [0.01, 0.03], tmp_path / "dask.jsonl",
+                                    scheduler=cluster.scheduler_address, **kw)
+    assert remote.records == local.records
+    # more damping, less motion in the cut
+    assert remote.records[1]["tip_rel_z_pv_in_cut_nm"] < remote.records[0]["tip_rel_z_pv_in_cut_nm"]
+
+
+def test_sweep_cli_refuses_a_bad_parameter(tmp_path):
+    p = subprocess.run([sys.executable, "-m", "mstmm.cli", "scenario", "sweep", "--engine",
+                        "library", "--param", "999.k_z", "--values", "1", "--out", str(tmp_path),
+                        "--json"], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and "999" in p.stderr and p.stdout == ""
+
+
+def test_sweep_cli_json(tmp_path, scenario_fmu):
+    p = subprocess.run([sys.executable, "-m", "mstmm.cli", "scenario", "sweep", "--param", "rpm",
+                        "--values", "280", "360", "--n-rev", "2", "--workers", "1",
+                        "--fmu", str(scenario_fmu), "--out", str(tmp_path), "--json"],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    doc = json.loads(p.stdout)
+    assert [r["rpm"] for r in doc["records"]] == [280.0, 360.0]
+    assert (tmp_path / "sweep_rpm.csv").is_file()
