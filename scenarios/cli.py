@@ -14,7 +14,6 @@ from pathlib import Path
 
 log = logging.getLogger("scenarios")
 
-NAMES = ("cutting", "surface", "improvement", "bending", "all")
 
 
 def _emit(args, doc, lines):
@@ -165,6 +164,23 @@ def _cmd_sweep(args):
     return 0
 
 
+def _cmd_all(args):
+    from scenarios.report import run_all
+    d = run_all(args.out, engine=args.engine, fmu=args.fmu, quick=args.quick,
+                progress=not args.no_progress)
+    lines = [f"wrote {d['report']} and {args.out / 'all.json'}",
+             f"  cutting 280 rpm: {[round(f, 1) for f in d['cutting'][1]['dominant_frequencies_hz']]}"
+             f" Hz (paper {list(d['cutting'][1]['paper_frequencies_hz'])})",
+             f"  surface PV {d['surface']['pv_psd1_nm']:.2f} nm (paper 67.44 / 78.95)",
+             f"  improvement: mode 17 {d['improvement']['mode17_before_hz']:.1f} -> "
+             f"{d['improvement']['mode17_after_hz']:.1f} Hz, PV {d['improvement']['pv_before_nm']:.2f}"
+             f" -> {d['improvement']['pv_after_nm']:.2f} nm (paper 78.95 -> 70.09)",
+             f"  ambient RMS {d['ambient']['rms_without_isolation']:.4f} -> "
+             f"{d['ambient']['rms_with_isolation']:.4f} m/s^2 (paper 0.0112 -> 0.0066)"]
+    _emit(args, d, lines)
+    return 0
+
+
 def _cmd(args):
     logging.basicConfig(level=logging.INFO, stream=sys.stderr,
                         format="%(levelname)s %(name)s: %(message)s")
@@ -175,13 +191,14 @@ def _cmd(args):
 
 COMMANDS = {"cutting": _cmd_cutting, "surface": _cmd_surface,
             "improvement": _cmd_improvement, "bending": _cmd_bending,
-            "ambient": _cmd_ambient, "sweep": _cmd_sweep}
+            "ambient": _cmd_ambient, "sweep": _cmd_sweep, "all": _cmd_all}
 
 
 def register(subparsers):
     """Add ``scenario`` to the ``ufcmt`` parser."""
     p = subparsers.add_parser("scenario", help="the papers' studies on the UFCMT model "
-                                               "(cutting, surface, improvement, bending, all)")
+                                               "(cutting, surface, improvement, bending, "
+                                               "ambient, sweep, all)")
     p.add_argument("name", choices=sorted(COMMANDS), metavar="NAME",
                    help="scenario: " + ", ".join(sorted(COMMANDS)))
     p.add_argument("--out", default="scenario_out", help="output folder (default scenario_out)")
@@ -218,5 +235,8 @@ def register(subparsers):
     p.add_argument("--scheduler", help="sweep: Dask scheduler ADDRESS (default: local processes)")
     p.add_argument("--workers", type=int, help="sweep: local processes (default: CPUs)")
     p.add_argument("--surface", action="store_true", help="sweep: also the PSD1 PV per case")
+    p.add_argument("--quick", action="store_true",
+                   help="all: the small documented subset (3 chords, 2 revolutions, 0.5 mm "
+                        "grid, 3 s ambient)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd)

@@ -1,0 +1,179 @@
+"""``ufcmt scenario all``: every scenario, and one self-contained HTML report.
+
+The report (:class:`mstmm.report.Report`) puts our numbers beside the papers' in every
+table, embeds each scenario's PNG, and lists the run's settings and the model's version
+(the model file and its SHA-256, the package version). ``quick=True`` is the documented
+small subset of the settings (three chords, two revolutions, a 0.5 mm grid, 3 s of
+ambient excitation) that the tests and a first look use; the default settings are those
+of the single-scenario commands.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+from scenarios import reference as ref
+
+__all__ = ["run_all"]
+
+
+def _model_version():
+    from mstmm.modelfile import default_model_path
+    p = Path(default_model_path())
+    return str(p.name), hashlib.sha256(p.read_bytes()).hexdigest()[:16]
+
+
+def run_all(out_dir, *, engine="fmu", fmu=None, quick=False, progress=False) -> dict:
+    """Run cutting (200/280/360 rpm), surface, improvement, bending and ambient into
+    ``out_dir`` and write ``report.html`` and ``all.json``; returns the JSON document
+    (the scenarios' documents under their names, and ``report``)."""
+    from mstmm.report import Report
+    from scenarios import ambient, bending, cutting, improvement, surface
+    from scenarios.engine import ensure_fmu
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    if engine == "fmu":
+        fmu = ensure_fmu(fmu, out)
+    n_rev = 2 if quick else 4
+    npos = 3 if quick else 5
+    grid = 0.5e-3 if quick else 0.25e-3
+    docs = {}
+    cut_docs = []
+    for rpm in ref.SPINDLE_SPEEDS_RPM:
+        r = cutting.run_cutting(rpm, n_rev=n_rev, engine=engine, fmu=fmu, progress=progress)
+        cut_docs.append(cutting.write_outputs(r, out))
+    docs["cutting"] = cut_docs
+    surf = surface.run_surface(280.0, n_positions=npos, n_rev=n_rev, grid=grid, engine=engine,
+                               fmu=fmu, progress=progress)
+    docs["surface"] = surface.write_outputs(surf, out)
+    imp = improvement.run_improvement(280.0, n_positions=npos, n_rev=n_rev, grid=grid,
+                                      engine=engine, fmu=fmu, progress=progress)
+    docs["improvement"] = improvement.write_outputs(imp, out)
+    docs["bending"] = bending.write_outputs(bending.run_bending(), out)
+    amb = ambient.run_ambient(duration=3.0 if quick else 12.0, settle_s=1.0 if quick else 2.0,
+                              engine=engine, fmu=fmu, progress=progress)
+    docs["ambient"] = ambient.write_outputs(amb, out)
+
+    rep = Report("UFCMT scenarios: the papers' studies on the model",
+                 subtitle="Waviness paper (cutting at 200/280/360 rpm, surface PV, hinge-30 "
+                          "improvement) and ambient paper (centrifugal bending, ambient "
+                          "vibration and isolation); ours beside the papers' figures.")
+    _cutting_section(rep, docs["cutting"], out)
+    _surface_section(rep, docs["surface"], out)
+    _improvement_section(rep, docs["improvement"], out)
+    _bending_section(rep, docs["bending"], out)
+    _ambient_section(rep, docs["ambient"], out)
+    name, sha = _model_version()
+    rep.setting("model file", f"{name} (sha256 {sha})")
+    rep.setting("engine", engine + (f" ({fmu})" if fmu else ""))
+    rep.setting("settings", "quick subset" if quick else "full")
+    rep.setting("revolutions per run", n_rev)
+    rep.setting("surface chords / grid [mm]", f"{npos} / {grid * 1e3:g}")
+    rep.setting("communication step [s]", 1e-4)
+    rep.setting("force model", json.dumps(docs["cutting"][1]["force_model"]))
+    try:
+        from importlib.metadata import version
+        rep.setting("FMPy", version("fmpy"))
+    except Exception:                                        # pragma: no cover
+        pass
+    path = rep.write(out / "report.html")
+    doc = {"scenario": "all", "report": str(path), "quick": quick, **docs}
+    (out / "all.json").write_text(json.dumps(doc, indent=1))
+    return doc
+
+
+def _png(out, name):
+    return (out / name).read_bytes()
+
+
+def _cutting_section(rep, docs, out):
+    sec = rep.section("Cutting: tool-tip response to the force pulse train")
+    sec.text("Dominant frequencies of the tool-tip acceleration along z (one revolution, "
+             "100-1200 Hz, three different modes) beside the waviness paper's Table 4 "
+             "(measured at 280 rpm).")
+    for d in docs:
+        rows = []
+        for i, (f, m) in enumerate(zip(d["dominant_frequencies_hz"], d["modes"])):
+            rows.append([i + 1, f, m["model_mode"], str(m["table3_mode"] or "unmeasured"),
+                         m["mode_frequency_hz"], ref.CUTTING_PEAKS_280_HZ[i] if d["rpm"] == 280
+                         else "", str(ref.CUTTING_PEAK_TABLE3_MODES[i])])
+        sec.table(["peak", "ours [Hz]", "model mode", "Table 3 mode", "mode [Hz]",
+                   "paper [Hz]", "paper's Table 3 mode"], rows,
+                  caption=f"cutting at {d['rpm']:g} rpm ({d['engine']}); force "
+                          f"Fc {d['force_amplitude_n']['cutting_Fc']:.3f} N, "
+                          f"Ft {d['force_amplitude_n']['thrust_Ft_z']:.3f} N")
+    sec.figure(_png(out, "cutting_280rpm.png"), "cutting at 280 rpm: time histories of the "
+               "last revolution and spectra (dashed: the paper's Table 4 peaks)")
+
+
+def _surface_section(rep, d, out):
+    sec = rep.section("Surface: PSD1 waviness and eq. 28")
+    pv = d["pv_psd1_nm"]
+    ok = ref.PV_PSD1_MEASURED_NM / 2 <= pv <= 2 * ref.PV_PSD1_MEASURED_NM
+    sec.table(["quantity", "ours", "paper measured", "paper simulated",
+               "within x2 of measured"],
+              [["PV in PSD1 [nm]", pv, ref.PV_PSD1_MEASURED_NM, ref.PV_PSD1_SIMULATED_NM, ok],
+               ["PV, inner 90 % [nm]", d["pv_psd1_inner90_nm"], "", "", ""]],
+              caption="PV of the surface in the PSD1 band (2.5-33 mm) at 280 rpm",
+              passed=[ok, None])
+    rows = []
+    for r in sorted(d["time_frequencies_hz"], key=float):
+        for k in range(3):
+            rows.append([float(r), k + 1, d["spatial_periods_mm"][r][k],
+                         d["spatial_frequencies_per_mm"][r][k], d["time_frequencies_hz"][r][k],
+                         ref.TABLE1_PERIODS_MM[float(r)][k],
+                         ref.TABLE1_SPATIAL_FREQ_PER_MM[float(r)][k],
+                         ref.TABLE2_TIME_FREQ_HZ[float(r)][k]])
+    sec.table(["rpm", "k", "T ours [mm]", "f ours [1/mm]", "omega ours [Hz]", "T paper [mm]",
+               "f paper [1/mm]", "omega paper [Hz]"], rows,
+              caption="characteristic spatial periods and time frequencies (eq. 28) beside "
+                      "the paper's Tables 1-2")
+    sec.figure(_png(out, "surface.png"), "simulated surface in the PSD1 band (cf. paper Fig. 20)")
+
+
+def _improvement_section(rep, d, out):
+    sec = rep.section("Improvement: hinge 30 k_z 9.5e7 -> 1.2e8 N/m")
+    sec.table(["quantity", "ours before", "ours after", "paper before", "paper after"],
+              [["mode 17 [Hz]", d["mode17_before_hz"], d["mode17_after_hz"],
+                ref.MODE17_PAPER_BEFORE_HZ, "withheld"],
+               ["tool-tip p-p in the cut [nm]", d["tip_rel_z_pv_in_cut_before_nm"],
+                d["tip_rel_z_pv_in_cut_after_nm"], "", ""],
+               ["PV in PSD1 [nm]", d["pv_before_nm"], d["pv_after_nm"],
+                ref.PV_PSD1_SIMULATED_NM, ref.PV_PSD1_IMPROVED_NM],
+               ["PV change [%]", "", d["pv_change_pct"], "", d["paper_pv_change_pct"]]],
+              caption=f"through the FMU parameter hinge30.k_z ({d['engine']})")
+    sec.figure(_png(out, "improvement.png"), "tool-tip displacement and surface profile "
+               "before/after (cf. paper Figs. 19, 21)")
+
+
+def _bending_section(rep, d, out):
+    sec = rep.section("Bending of the revolving head (FDM, ambient paper eq. 11-12)")
+    rows = [[r, zf * 1e6, zc * 1e6] for r, zf, zc in
+            zip(d["rpm"], d["tip_offset_z_fdm_m"], d["tip_offset_z_closed_form_m"])
+            if r in ref.SPINDLE_SPEEDS_RPM or r in (100.0, 400.0)]
+    sec.table(["rpm", "FDM [um]", "closed form [um]"], rows,
+              caption=f"static tool-tip offset along z ({d['sections']} sections; max relative "
+                      f"difference {d['max_rel_difference']:.1e})")
+    sec.figure(_png(out, "bending.png"), "tool-tip offset against speed and the deflection "
+               "along the arm")
+
+
+def _ambient_section(rep, d, out):
+    sec = rep.section("Ambient vibration and the isolation foundation")
+    p = d["paper"]
+    sec.table(["quantity", "ours without", "ours with", "ours reduction [%]", "paper without",
+               "paper with", "paper reduction [%]"],
+              [["tool-tip acc RMS [m/s^2]", d["rms_without_isolation"], d["rms_with_isolation"],
+                d["rms_reduction_pct"], p["rms_without_isolation"], p["rms_with_isolation"],
+                p["rms_reduction_pct"]],
+               ["tool-tip acc max [m/s^2]", d["max_without_isolation"], d["max_with_isolation"],
+                d["max_reduction_pct"], p["max_without_isolation"], p["max_with_isolation"],
+                p["max_reduction_pct"]],
+               ["tool tip rel. workpiece, max [nm]", d["tip_rel_z_max_without_isolation_m"] * 1e9,
+                d["tip_rel_z_max_with_isolation_m"] * 1e9, "", 140.47, 123.52, 12.1]],
+              caption="ambient paper Table 4 beside ours (with: pads as fitted; without: pads "
+                      "1000x stiffer; vertical ground acceleration)")
+    sec.figure(_png(out, "ambient.png"), "record and synthesised excitation (Welch PSDs), "
+               "tool-tip acceleration with and without isolation")

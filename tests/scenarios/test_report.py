@@ -1,0 +1,68 @@
+"""``ufcmt scenario all --quick``: every scenario and one HTML report, opened in Chromium."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+CHROMIUM = "/usr/bin/chromium"
+
+
+@pytest.fixture(scope="module")
+def all_run(tmp_path_factory, scenario_fmu):
+    out = tmp_path_factory.mktemp("all")
+    p = subprocess.run([sys.executable, "-m", "mstmm.cli", "scenario", "all", "--quick",
+                        "--fmu", str(scenario_fmu), "--out", str(out), "--json",
+                        "--no-progress"], capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    return out, json.loads(p.stdout)
+
+
+def test_all_writes_every_scenario(all_run):
+    out, doc = all_run
+    assert Path(doc["report"]).is_file()
+    for name in ("cutting", "surface", "improvement", "bending", "ambient"):
+        assert name in doc
+    assert [d["rpm"] for d in doc["cutting"]] == [200.0, 280.0, 360.0]
+    for f in ("surface.png", "improvement.png", "bending.png", "ambient.png",
+              "cutting_280rpm.png", "all.json"):
+        assert (out / f).stat().st_size > 0, f
+    assert doc["improvement"]["mode17_after_hz"] > doc["improvement"]["mode17_before_hz"]
+    assert doc["ambient"]["rms_with_isolation"] < doc["ambient"]["rms_without_isolation"]
+
+
+def test_report_in_the_browser(all_run):
+    playwright = pytest.importorskip("playwright.sync_api")
+    out, doc = all_run
+    if not Path(CHROMIUM).exists():
+        pytest.skip("no /usr/bin/chromium")
+    pw = playwright.sync_playwright().start()
+    try:
+        browser = pw.chromium.launch(executable_path=CHROMIUM)
+        page = browser.new_page()
+        page.goto(Path(doc["report"]).resolve().as_uri())
+        page.wait_for_load_state("load")
+        assert "UFCMT scenarios" in page.title()
+        captions = page.locator("caption").all_inner_texts()
+        for text in ("cutting at 200 rpm", "cutting at 280 rpm", "cutting at 360 rpm",
+                     "PV of the surface in the PSD1 band", "Tables 1-2",
+                     "hinge30.k_z", "static tool-tip offset", "ambient paper Table 4"):
+            assert any(text in c for c in captions), text
+        # the papers' figures are in the tables beside ours
+        body = page.inner_text("body")
+        for paper in ("948.5", "67.44", "78.95", "70.09", "0.0112", "0.0066", "976.8"):
+            assert paper in body, paper
+        n_img = page.locator("img").count()
+        assert n_img == 5
+        widths = page.evaluate("Array.from(document.images).map(i => i.complete ? "
+                               "i.naturalWidth : 0)")
+        assert len(widths) == n_img and min(widths) > 0
+        # the PV verdict row is coloured by its result (pass or fail)
+        assert page.locator("tr.pass, tr.fail").count() == 1
+        assert page.locator("text=Settings and versions").count() == 1
+        assert "sha256" in body
+        browser.close()
+    finally:
+        pw.stop()
