@@ -92,7 +92,7 @@ class TimeOptions:
     seed: int = 10
     fmax_modes_hz: float = 2000.0
     beam_elements: Optional[int] = None
-    meshes: tuple = (8, 16, 32, 64, 128)
+    meshes: tuple = (4, 8, 16, 32, 64, 128)
     phase_tolerance: float = 0.1
     spectral_radius: float = 0.9
     transient: Optional[float] = None

@@ -1,9 +1,12 @@
 """exudyn against MSTMM on every example model and the UFCMT: frequencies, mode count, MAC.
 
 These run the same cases as ``ufcmt crosscheck`` (``crosscheck.compare.CASES``, with
-their tolerances and reasons there).  Reduced: the mesh study runs only the coarsest
-and the finest mesh of the CLI's default (16 and 128 elements per beam) -- the
-intermediate meshes are for the convergence table only, the verdicts use the finest.
+their tolerances and reasons there).  Reduced: the mesh study runs two meshes, 16 and 128
+elements per beam for the examples (the verdicts use the finest, as the CLI; the
+intermediate meshes are for the convergence table only) and 4 and 16 for the UFCMT,
+whose flexible head has so many beams that exudyn's dense eigen solution at 128
+elements per beam (4740 coordinates) takes 400 s on this machine; its short beams are
+converged at 4 (the mesh table of ``ufcmt crosscheck``: 0.07 % at 4, 0.03 % at 16).
 Nothing here hard-codes a UFCMT frequency: the model is being reworked.
 """
 
@@ -26,7 +29,8 @@ MODELS = [*list_examples(), default_model_path()]
 @pytest.mark.parametrize("path", MODELS, ids=lambda p: p.stem)
 def test_cases_pass_on_every_model(path):
     system = load_model(path)
-    study = convergence_study(system, FMAX_HZ, meshes=(16, 128))
+    meshes = (4, 16) if path == default_model_path() else (16, 128)
+    study = convergence_study(system, FMAX_HZ, meshes=meshes)
     verdicts = modal_verdicts(path.stem, study)
     assert {v.case for v in verdicts} == {"frequencies", "mode_count", "mac"}
     for v in verdicts:

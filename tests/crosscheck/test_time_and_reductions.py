@@ -1,10 +1,13 @@
 """Four-way time responses and python-control reductions: the cases of ``ufcmt
 crosscheck`` (tolerances and reasons in ``crosscheck.compare.CASES``).
 
-Reduced where the full run is slow: on the UFCMT the record is 0.25 s instead of 0.5 s
-and the exudyn beams have 4 elements instead of 32 (the UFCMT's short shafts are
-converged at 4, see the mesh table); exudyn's generalised-alpha run is ~110 s per load
-case at the full settings on this machine.  The examples run at the full settings.
+Reduced where the full run is slow: on the UFCMT the record is 0.15 s instead of 0.5 s
+(the comparison window then starts at 0.06 s instead of after one revolution) and the
+exudyn beams have 4 elements, fixed, instead of the mesh chosen by the phase criterion
+(the UFCMT's short shafts are converged at 4, see the mesh table); exudyn's
+generalised-alpha run is ~60-110 s per load case at the full settings on this machine.
+The cantilever's time run (128 elements, several minutes) is left to the CLI.  The
+five-mass chain runs at the full settings.
 """
 
 import numpy as np
@@ -40,19 +43,24 @@ def test_four_way_chain():
 
 
 def test_four_way_ufcmt_reduced():
-    _check_time(default_model_path(), TimeOptions(duration=0.25, beam_elements=4))
+    _check_time(default_model_path(), TimeOptions(duration=0.15, beam_elements=4))
 
 
 def test_time_comparison_detects_a_shift():
     """A response delayed by 1 ms must fail the 2 % case (the metric can fail)."""
-    path = examples_dir() / "rigid_body_on_springs.toml"
-    fw = four_way(load_model(path), path, TimeOptions(duration=0.5))
-    case = fw.cases[0].name
-    y = fw.y[case]["mstmm"]
-    fw.y[case]["exudyn"] = np.concatenate([np.zeros(50), y[:-50]])
-    bad = [v for v in time_verdicts("shifted", fw) if v.engine == "exudyn-fmu"
-           and v.details["input"] == fw.cases[0].input]
-    assert bad and not bad[0].passed
+    from crosscheck.timeresp import FourWay, LoadCase
+    opts = TimeOptions(duration=0.5)
+    t = np.arange(25001) * opts.dt
+    y = np.sin(2 * np.pi * 40 * t) * np.exp(-t)
+    fw = FourWay("synthetic", output="y", options=opts,
+                 cases=[LoadCase("cutting force", "F", t, np.zeros_like(t))])
+    fw.y["cutting force"] = {e: y for e in ENGINES}
+    fw.elapsed["cutting force"] = {e: 0.0 for e in ENGINES}
+    assert all(v.passed for v in time_verdicts("same", fw))
+    fw.y["cutting force"]["exudyn"] = np.concatenate([np.zeros(50), y[:-50]])
+    v = {x.engine: x for x in time_verdicts("shifted", fw)}
+    assert not v["exudyn-fmu"].passed and v["fmu-mstmm"].passed
+    assert v["exudyn-fmu"].value == pytest.approx(0.25, rel=0.05)   # 2 pi 40 Hz 1 ms
 
 
 @pytest.mark.parametrize("name", ["branched_tree", "spring_mass_chain", "ufcmt"])
