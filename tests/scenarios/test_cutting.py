@@ -107,3 +107,11 @@ def test_cli_prints_one_json_document(tmp_path, scenario_fmu):
     for key in ("dominant_frequencies_hz", "modes", "force_amplitude_n"):
         assert key in doc
     assert (tmp_path / "cutting_360rpm.png").stat().st_size > 0
+
+
+@pytest.mark.xfail(strict=True, reason="the model's z peaks besides the holder's are the "
+                   "spindle's lateral pair (model mode 13, unmeasured) and mode 7, not Table 3 "
+                   "modes 12 (260 Hz) and 14 (579.8 Hz): docs/ufcmt_model.md sec. 11; not tuned")
+def test_the_other_two_peaks_are_table3_modes_12_and_14(both_engines):
+    res = both_engines[0]
+    assert {12, 14} <= {m["table3_mode"] for m in res.modes}
