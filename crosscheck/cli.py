@@ -11,7 +11,7 @@ log = logging.getLogger("ufcmt.crosscheck")
 
 def _paths(args):
     from mstmm.modelfile import default_model_path, list_examples
-    paths = list(args.model or [default_model_path()])
+    paths = [args.model or default_model_path()]
     if args.examples:
         paths += list(list_examples())
     return paths
@@ -77,8 +77,8 @@ def register(subparsers):
     p = subparsers.add_parser(
         "crosscheck", help="validate MSTMM and its FMU against exudyn, FMPy and "
                            "python-control")
-    p.add_argument("--model", action="append", metavar="PATH",
-                   help="model TOML file (repeatable; default: the bundled UFCMT)")
+    p.add_argument("--model", metavar="PATH",
+                   help="model TOML file (default: the bundled UFCMT)")
     p.add_argument("--examples", action="store_true",
                    help="also check every bundled example model (after --model or the UFCMT)")
     p.add_argument("--report", metavar="DIR", help="write DIR/crosscheck.html")

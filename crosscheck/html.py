@@ -65,6 +65,7 @@ def _frequencies(sec, check):
         for i in range(min(n, 12)):
             e = np.abs(rel[:, i]) * 100
             ax.loglog(st.meshes, np.where(e > 0, e, np.nan), "o-", lw=1, ms=3,
+                  color=plt.cm.tab20(i % 20),
                       label=f"mode {i + 1}")
         ax.set_xlabel("beam elements per beam")
         ax.set_ylabel("|f_exudyn / f_MSTMM - 1| [%]")
