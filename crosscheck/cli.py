@@ -41,7 +41,7 @@ def _cmd(args):
     checks = []
     import contextlib
     import exudyn
-    exudyn.SetWriteToConsole(False)          # exudyn's own messages would reach stdout
+    exudyn.config.printToConsole = False     # exudyn's own messages would reach stdout
     quiet_stdout = contextlib.redirect_stdout(sys.stderr) if args.json else \
         contextlib.nullcontext()
     with quiet_stdout, tqdm(total=len(paths) * steps_for(opts), desc="crosscheck",

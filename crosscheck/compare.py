@@ -157,7 +157,9 @@ CASES = {
         "FRF error of modal truncation with static correction (control.modred matchdc) "
         "at the smallest number of modes that meets the tolerance, against the MSTMM "
         "direct FRF, displacement outputs [-]",
-        0.02, "as balred_order; this order sets the recommended FMU f_max"),
+        0.02, "as balred_order (the full number of modes counts: a model whose every "
+        "mode participates cannot be truncated); this order sets the recommended FMU "
+        "f_max"),
 }
 
 

@@ -242,10 +242,12 @@ def reduction_study(system, options: Optional[ReductionOptions] = None,
     st.timings["balred_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     Hm = {}
-    for k in range(1, m):
-        # modal pairs are states (q_s, q_s') at s and m + s; keep modes < k
+    for k in range(1, m + 1):
+        # modal pairs are states (q_s, q_s') at s and m + s; keep modes < k.  k = m
+        # (no truncation) is a valid answer: a model whose every mode in the band
+        # participates (the machine on four isolators) cannot be truncated
         elim = [s for s in range(k, m)] + [m + s for s in range(k, m)]
-        red = ct.modred(full, elim, method="matchdc")
+        red = ct.modred(full, elim, method="matchdc") if elim else full
         H = _frf(red, fr_direct)
         Hm[k] = H
         st.modal[k] = (channel_error(H, st.H_full, disp, kinds, qty),

@@ -63,7 +63,8 @@ def test_time_comparison_detects_a_shift():
     assert v["exudyn-fmu"].value == pytest.approx(0.25, rel=0.05)   # 2 pi 40 Hz 1 ms
 
 
-@pytest.mark.parametrize("name", ["branched_tree", "spring_mass_chain", "ufcmt"])
+@pytest.mark.parametrize("name", ["branched_tree", "rigid_body_on_springs", "spring_mass_chain",
+                                  "ufcmt"])
 def test_reductions(name):
     path = default_model_path() if name == "ufcmt" else examples_dir() / f"{name}.toml"
     st = reduction_study(load_model(path), ReductionOptions(), name)
