@@ -176,6 +176,8 @@ class ExudynModel:
         import exudyn as exu
         sim = exu.SimulationSettings()
         sim.staticSolver.verboseMode = 0
+        # no solution/coordinatesSolution.txt in the user's working directory
+        sim.solutionSettings.writeSolutionToFile = False
         sim.linearSolverSettings.ignoreSingularJacobian = True
         solver = exu.MainSolverStatic()
         solver.InitializeSolver(self.mbs, sim)
