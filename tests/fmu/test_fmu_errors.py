@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 
-from conftest import Slave
+from conftest import Slave, holder_mode, library_state_space
 
 FMI2_ERROR = 3
 H = 1e-4
@@ -161,7 +161,6 @@ def test_f_max_far_above_the_build_cut_off_is_refused(ufcmt_dir):
 def test_outputs_read_in_initialisation_mode_see_the_parameters_and_inputs(ufcmt_dir):
     # a master resolving initial values reads outputs and calculated parameters in
     # initialisation mode: they must reflect what was set (D u, re-solved modes)
-    from conftest import holder_mode, library_state_space
     ss = library_state_space()
     f_holder = f"f_mode_{holder_mode()}"
     s = Slave(ufcmt_dir, "initread")

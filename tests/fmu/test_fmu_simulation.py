@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from fmpy import read_csv, simulate_fmu
 
-from conftest import FMAX_HZ, Slave, library_state_space, ufcmt_system
+from conftest import FMAX_HZ, Slave, holder_mode, library_state_space, ufcmt_system
 from fmu_src.crosscheck_files import standard_excitation
 from mstmm.simulate import simulate
 
@@ -243,7 +243,6 @@ def test_stiffer_tool_holder_resolves_inside_the_fmu(ufcmt_dir, tmp_path, capsys
     assert f_fmu.shape == f_cli.shape
     np.testing.assert_allclose(f_fmu, f_cli, rtol=1e-9)
     # and the change is real: the holder mode (Table 3 mode 17, 978 Hz at 9.5e7) moved up
-    from conftest import holder_mode
     s0 = Slave(ufcmt_dir, "default").init()
     f0 = np.array(s0.real(*[f"f_mode_{i + 1}" for i in range(n)]))
     s0.free()

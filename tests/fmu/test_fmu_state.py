@@ -7,7 +7,7 @@ no tolerance: the same floating-point operations on the same numbers).
 
 import numpy as np
 
-from conftest import Slave, ufcmt_system
+from conftest import Slave, holder_mode, ufcmt_system
 from fmu_src.crosscheck_files import standard_excitation
 
 H = 1e-4
@@ -63,7 +63,6 @@ def test_state_carries_the_parameters_it_was_taken_with(ufcmt_dir):
     s.fmu.freeFMUstate(snap)
     t_snap = s.t
     a = s.run(_u(100, 100), H)
-    from conftest import holder_mode
     f_holder = f"f_mode_{holder_mode()}"
     f17 = s.real(f_holder)
     s.free()
