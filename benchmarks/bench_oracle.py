@@ -235,7 +235,10 @@ def main(argv=None):
           f"scipy={scipy.__version__}")
     golden = load_golden()
     prior = package_file("ufcmt_prior.toml")
-    paths = [prior] if args.quick else [package_file("ufcmt.toml"), prior]
+    # the frozen oracle model of tests/validation/test_oracle_accuracy.py, then the prior
+    oracle_model = GOLDEN.with_name("oracle_model.toml")
+    paths = [oracle_model, prior] if args.quick else [package_file("ufcmt.toml"),
+                                                      oracle_model, prior]
     if args.write_reference:
         print("(the chains' ru_maxrss below includes the reference computation)")
         for path in paths:

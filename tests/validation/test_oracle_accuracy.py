@@ -2,14 +2,22 @@
 band solver on large chains.
 
 Source of the reference values: ``tests/validation/golden/oracle_reference.json``, the
-first 24 eigenvalues ``omega^2`` of the UFCMT prior's discrete model (the same element
+first 24 eigenvalues ``omega^2`` of a UFCMT model's discrete model (the same element
 formulas, constraints and masses) computed in 256-bit ball arithmetic by
 ``benchmarks/oracle_reference.py`` (python-flint ``arb``; exact constraint elimination,
 inverse-form subspace iteration, Rayleigh-Ritz), each with a residual bound stored next to
-it (< 1e-20 relative).  Regenerate only after a change of the prior or of the element
-formulas: ``python benchmarks/bench_oracle.py --write-reference --quick`` and review
-the diff.  The prior, not the bundled model, is used so that recalibrating does not
-invalidate the references.
+it (< 1e-20 relative).  Two models:
+
+* ``golden/oracle_model.toml``, a frozen copy of the UFCMT prior of 2026-12-16 (rigid head,
+  two 9 cm shafts), at every mesh of ``MESHES``: the oracle's accuracy is a property of
+  the global formulation, so a fixed model keeps these references valid when the machine
+  model is redesigned;
+* the current prior ``ufcmt_prior.toml`` (flexible head: six beams), at the meshes whose
+  256-bit references have been computed (``PRIOR_MESHES``; 64 elements take over an hour
+  on this 2-core machine).
+
+Regenerate only after a change of the prior or of the element formulas:
+``python benchmarks/bench_oracle.py --write-reference --quick`` and review the diff.
 """
 
 import hashlib
@@ -37,19 +45,35 @@ MESHES = (4, 8, 16, 24, 40, 64)
 RTOL = 1e-6
 
 
-def _reference(n_el):
-    prior = package_file("ufcmt_prior.toml")
+ORACLE_MODEL = Path(__file__).parent / "golden" / "oracle_model.toml"
+PRIOR_MESHES = (4, 8, 16, 24, 40)
+
+
+def _reference(n_el, path=ORACLE_MODEL):
     doc = json.loads(GOLDEN.read_text())
-    e = doc["entries"][f"{prior.name}:{n_el}"]
-    assert e["sha256"] == hashlib.sha256(prior.read_bytes()).hexdigest(), (
-        "the prior changed: regenerate the references (see the module docstring)")
+    e = doc["entries"][f"{path.name}:{n_el}"]
+    assert e["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest(), (
+        f"{path.name} changed: regenerate the references (see the module docstring)")
     assert max(e["rel_bound"]) < 1e-20
     return np.array([float(x) for x in e["lambda"]])
 
 
 @pytest.fixture(scope="module")
 def prior():
-    return load_model(package_file("ufcmt_prior.toml"))
+    """The frozen oracle model (see the module docstring)."""
+    return load_model(ORACLE_MODEL)
+
+
+@pytest.mark.parametrize("n_el", PRIOR_MESHES)
+def test_current_prior_band_matches_the_reference(n_el):
+    # the flexible-head prior (six beams, 100 mm arms and the 26 cm shaft) at every mesh
+    # with a 256-bit reference; same tolerance and reason as the frozen model below
+    path = package_file("ufcmt_prior.toml")
+    ref = _reference(n_el, path)
+    gm = GlobalModel(load_model(path), beam_elements=n_el)
+    lam = (TWO_PI * gm.frequencies_hz(fmax_hz=1.01 * np.sqrt(ref[-1]) / TWO_PI)) ** 2
+    assert lam.size == ref.size == 24
+    np.testing.assert_allclose(lam, ref, rtol=RTOL)
 
 
 @pytest.mark.parametrize("n_el", MESHES)
