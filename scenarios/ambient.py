@@ -181,10 +181,7 @@ class AmbientResult:
             "settle_s": self.settle_s, **self.info}
 
     def plot(self, path=None, show_plot=False):
-        import matplotlib
-        if not show_plot:
-            matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        plt = eng.pyplot(show_plot)
         from scipy.signal import welch
         d = self.to_json()
         fig, ax = plt.subplots(2, 2, figsize=(12, 7.5))
@@ -217,14 +214,7 @@ class AmbientResult:
                      title="tool-tip acceleration PSD")
         ax[1, 1].legend(fontsize=8)
         ax[1, 1].grid(alpha=0.3)
-        fig.tight_layout()
-        if path is not None:
-            fig.savefig(path, dpi=110)
-        if show_plot:
-            plt.show()
-        else:
-            plt.close(fig)
-        return fig
+        return eng.finish_figure(fig, path, show_plot)
 
 
 def run_ambient(record=None, *, duration=12.0, settle_s=2.0, dt=5e-4, n_terms=1500, seed=0,

@@ -166,10 +166,7 @@ class BendingResult:
                 **self.info}
 
     def plot(self, path=None, show_plot=False):
-        import matplotlib
-        if not show_plot:
-            matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        plt = eng.pyplot(show_plot)
         fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
         ax[0].plot(self.rpm, self.tip_fdm * 1e6, "o", ms=3, label=f"FDM, eq. 11-12 ({self.n} sections)")
         ax[0].plot(self.rpm, self.tip_exact * 1e6, "-", lw=1, label="closed form M (R - r_h)^2 / 2EI")
@@ -188,14 +185,7 @@ class BendingResult:
                   title="deflection along the arm (dotted: closed form)")
         ax[1].legend(fontsize=8)
         ax[1].grid(alpha=0.3)
-        fig.tight_layout()
-        if path is not None:
-            fig.savefig(path, dpi=110)
-        if show_plot:
-            plt.show()
-        else:
-            plt.close(fig)
-        return fig
+        return eng.finish_figure(fig, path, show_plot)
 
 
 def run_bending(rpm=None, *, n: int = 130, system=None) -> BendingResult:

@@ -103,10 +103,7 @@ class CuttingResult:
 
     def plot(self, path=None, show_plot=False):
         """Time histories in the last revolution and spectra, paper peaks beside ours."""
-        import matplotlib
-        if not show_plot:
-            matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        plt = eng.pyplot(show_plot)
         t = self.response.time
         T = self.cond.period
         last = t >= t[-1] - T
@@ -141,14 +138,7 @@ class CuttingResult:
         ax[1, 0].set_title("acceleration spectrum (one revolution)")
         ax[1, 1].set_title("displacement spectrum (one revolution)")
         ax[1, 0].legend(fontsize=7)
-        fig.tight_layout()
-        if path is not None:
-            fig.savefig(path, dpi=110)
-        if show_plot:
-            plt.show()
-        else:
-            plt.close(fig)
-        return fig
+        return eng.finish_figure(fig, path, show_plot)
 
 
 def amplitude_spectrum(x, dt):

@@ -233,3 +233,27 @@ def _run_fmu(fmu, dt, t, U, outputs, params, progress, desc):
     return TimeResponse(t, y, "fmu", params, modes,
                         {"method": "FMU2Slave (FMPy) fixed-step co-simulation",
                          "fmu": str(fmu), "dt": dt})
+
+
+def pyplot(show_plot: bool):
+    """matplotlib.pyplot, on the Agg backend unless a window is wanted."""
+    import matplotlib
+    if not show_plot:
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def finish_figure(fig, path=None, show_plot: bool = False):
+    """Lay out ``fig``, write it to ``path`` (PNG, 110 dpi) if given, then show or close
+    it; returns the figure (the scenarios' ``plot`` methods end with this)."""
+    plt = pyplot(show_plot)
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=110)
+    if show_plot:
+        plt.show()
+    else:
+        plt.close(fig)
+    return fig
+

@@ -78,10 +78,7 @@ class ImprovementResult:
     def plot(self, path=None, show_plot=False):
         """Tool-tip displacement in the cut before/after (like the paper's Fig. 19) and the
         PSD1 profiles along the central arc."""
-        import matplotlib
-        if not show_plot:
-            matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        plt = eng.pyplot(show_plot)
         fig, ax = plt.subplots(1, 2, figsize=(12, 4.5))
         labels = (f"k_z = {self.k_before:.3g} N/m", f"k_z = {self.k_after:.3g} N/m")
         f17 = self.mode17()
@@ -105,14 +102,7 @@ class ImprovementResult:
                         f" -> {ref.PV_PSD1_IMPROVED_NM} nm)")
         ax[1].legend(fontsize=8)
         ax[1].grid(alpha=0.3)
-        fig.tight_layout()
-        if path is not None:
-            fig.savefig(path, dpi=110)
-        if show_plot:
-            plt.show()
-        else:
-            plt.close(fig)
-        return fig
+        return eng.finish_figure(fig, path, show_plot)
 
 
 def run_improvement(rpm: float = 280.0, *, k_before=ref.HINGE30_KZ_N_M,

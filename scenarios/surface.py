@@ -301,10 +301,7 @@ class SurfaceResult:
 
     def plot(self, path=None, show_plot=False):
         """The PSD1-band surface (like the paper's Fig. 20) and the profile along the arc."""
-        import matplotlib
-        if not show_plot:
-            matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        plt = eng.pyplot(show_plot)
         fig, ax = plt.subplots(1, 2, figsize=(12, 5), gridspec_kw={"width_ratios": [1.1, 1]})
         ext = np.array([self.x[0], self.x[-1], self.y[0], self.y[-1]]) * 1e3
         im = ax[0].imshow(self.psd1 * 1e9, origin="lower", extent=ext, cmap="jet")
@@ -322,14 +319,7 @@ class SurfaceResult:
                   title="profile along the cutting direction, x = 0")
         ax[1].grid(alpha=0.3)
         ax[1].legend(fontsize=8)
-        fig.tight_layout()
-        if path is not None:
-            fig.savefig(path, dpi=110)
-        if show_plot:
-            plt.show()
-        else:
-            plt.close(fig)
-        return fig
+        return eng.finish_figure(fig, path, show_plot)
 
 
 def run_surface(rpm: float = 280.0, *, table_rpms=ref.SPINDLE_SPEEDS_RPM, n_positions=5,
