@@ -435,14 +435,15 @@ def seeded_search(finder: RootFinder, oracle_w, wmin: float, wmax: float, *,
     room = np.minimum(centres - cuts[:-1], cuts[1:] - centres) / centres
     d = np.minimum(probe, 0.25 * room)
     lo, hi = centres * (1 - d), centres * (1 + d)
-    pts = np.concatenate([cuts, lo, hi])
-    s, l = finder.det_many(pts)
+    # the probes and the band edges first; an interior cut only where its two
+    # neighbouring brackets need it (see _lazy_cuts)
+    nc, ncl = cuts.size, centres.size
+    s, l = finder.det_many(np.concatenate([cuts[[0, -1]], lo, hi]))
     if np.any(s == 0):
         raise SeedFailure("det vanishes exactly at a probe point")
-    nc = cuts.size
-    sc, lc = s[:nc], l[:nc]
-    slo, llo = s[nc:nc + centres.size], l[nc:nc + centres.size]
-    shi, lhi = s[nc + centres.size:], l[nc + centres.size:]
+    slo, llo = s[2:2 + ncl], l[2:2 + ncl]
+    shi, lhi = s[2 + ncl:], l[2 + ncl:]
+    sc, lc = _lazy_cuts(finder, cuts, [m for _, m in cl], s[:2], l[:2], slo, llo, shi, lhi)
     brackets = []
     odd = []
     roots = []
@@ -489,6 +490,41 @@ def seeded_search(finder: RootFinder, oracle_w, wmin: float, wmax: float, *,
         _check_counts(finder, cl, cuts)
     roots.sort(key=lambda t: t[0])
     return [r for _, r in roots]
+
+
+def _lazy_cuts(finder, cuts, sizes, s_edge, l_edge, slo, llo, shi, lhi):
+    """Signs and log|det| at the cut points between the brackets, evaluating only the
+    cuts that can change a verdict.
+
+    A bracket is *plain* when its probes show exactly what its cluster needs (one sign
+    change across the probes of an odd cluster, none for an even one) and the signs at
+    the two probes facing each other across a gap agree.  An interior cut between two
+    plain brackets cannot change the verdict of either: if its sign agreed with the
+    probes on both sides it adds nothing, and if it differed from both, the gap would
+    hold a pair of roots that no sign test at these points could see had the cut been
+    placed elsewhere (pairs in a gap are the argument count's and the oracle count's
+    to find, as they are inside a probe pair).  Such a cut takes the common sign of its
+    neighbouring probes (and the mean of their log|det|); every other cut is evaluated,
+    in one batch.  This saves one evaluation per mode where the seeds are good.
+    """
+    n = cuts.size
+    sc = np.empty(n)
+    lc = np.empty(n)
+    sc[[0, -1]], lc[[0, -1]] = s_edge, l_edge
+    sizes = np.asarray(sizes)
+    ok = np.where(sizes % 2 == 1, slo * shi < 0, slo * shi > 0)
+    need = []
+    for j in range(1, n - 1):             # cut j lies between bracket j-1 and bracket j
+        if ok[j - 1] and ok[j] and shi[j - 1] * slo[j] > 0:
+            sc[j], lc[j] = shi[j - 1], 0.5 * (lhi[j - 1] + llo[j])
+        else:
+            need.append(j)
+    if need:
+        s, l = finder.det_many(cuts[need])
+        if np.any(s == 0):
+            raise SeedFailure("det vanishes exactly at a cut point")
+        sc[need], lc[need] = s, l
+    return sc, lc
 
 
 def _check_counts(finder, cl, cuts, only=None):

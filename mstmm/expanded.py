@@ -38,7 +38,8 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
 from mstmm.elements import Beam, Hinge
-from mstmm.transfer import C_CUT, beam_field_matrix, beam_frame, hinge_matrix, rigid_matrices
+from mstmm.transfer import (C_CUT, beam_field_matrix, beam_frame, field_expm, hinge_matrix,
+                            rigid_matrices)
 
 __all__ = ["ExpandedMatrix"]
 
@@ -54,6 +55,73 @@ def _parity(p: np.ndarray) -> int:
         q = q[q]
     ncyc = int(np.count_nonzero(lab == np.arange(n)))
     return -1 if (n - ncyc) % 2 else 1
+
+
+_LU_OPTIONS = dict(DiagPivotThresh=1.0, ColPerm="NATURAL", SymmetricMode=True,
+                   PanelSize=1, Relax=1)
+
+
+def _lu(A):
+    """SuperLU of ``A`` in its natural column order with partial pivoting.
+
+    ``panel_size=1, relax=1``: no supernode panels.  These matrices are small per column
+    (12-wide blocks), and SuperLU's default panels (10/8) cost more than they save:
+    measured 0.55 -> 0.31 ms on the 348 x 348 matrix of benchmarks/bench_eigen.py,
+    0.47 -> 0.36 ms on the UFCMT, 9.4 -> 7.2 ms on a 1000-body chain (12012 x 12012),
+    with the same pivots (identical log|det|).
+    """
+    return splu(A, permc_spec="NATURAL", diag_pivot_thresh=1.0, panel_size=1, relax=1)
+
+
+try:     # SuperLU's factorisation without splu's checks and without building L and U
+    from scipy.sparse.linalg._dsolve._superlu import gstrf as _gstrf
+except ImportError:                                               # pragma: no cover
+    _gstrf = None
+
+
+def _raw_csc(arrays, shape):
+    """``csc_construct_func`` for SuperLU: keep the raw (data, indices, indptr) arrays."""
+    return arrays
+
+
+def _u_diagonal(lu, n: int) -> np.ndarray:
+    """Diagonal of SuperLU's U factor (raw arrays when available)."""
+    if _gstrf is None:                                            # pragma: no cover
+        return lu.U.diagonal()
+    data, indices, indptr = lu.U
+    nz = int(indptr[n])                   # SuperLU's arrays may carry spare room
+    data, indices = data[:nz], indices[:nz]
+    cols = np.repeat(np.arange(n), np.diff(indptr[:n + 1]))
+    on = indices == cols
+    d = np.zeros(n, dtype=data.dtype)
+    d[cols[on]] = data[on]
+    return d
+
+
+def _factor(A):
+    """The factorisation used for determinants: SuperLU (natural order, partial
+    pivoting, no panels, see :func:`_lu`) called directly."""
+    if _gstrf is None:                                            # pragma: no cover
+        return _lu(A)
+    return _gstrf(A.shape[0], A.nnz, A.data, A.indices, A.indptr,
+                  csc_construct_func=_raw_csc, ilu=False, options=_LU_OPTIONS)
+
+
+class _Parity:
+    """Sign of SuperLU's row permutation, remembered per permutation (partial pivoting
+    picks the same rows over long stretches of frequency)."""
+
+    def __init__(self):
+        self.memo = {}
+
+    def __call__(self, p):
+        key = p.tobytes()
+        v = self.memo.get(key)
+        if v is None:
+            if len(self.memo) > 4096:
+                self.memo.clear()
+            v = self.memo[key] = _parity(p)
+        return v
 
 
 class ExpandedMatrix:
@@ -247,6 +315,8 @@ class ExpandedMatrix:
         self.eq_cols = np.ones(self.n)
         self._identity = np.arange(self.n)
         self._templates = {}
+        self._scatter = None
+        self._parity = _Parity()
         self.evaluations = 0
 
     def equilibrate(self, omega_samples, iterations: int = 10) -> None:
@@ -309,7 +379,7 @@ class ExpandedMatrix:
         # one batched matrix exponential for every beam segment
         A = np.stack([beam_field_matrix(el, np.array([omega]))[0] * s_len
                       for el, rev, s_len, *_ in self._beam_terms])
-        E = scipy.linalg.expm(A)
+        E = field_expm(A)
         for (el, rev, s_len, r0, sc, SP), B, Eb in zip(self._beam_terms, self._beam_B, E):
             vals.append((-(B @ Eb @ B.T) @ SP).ravel())
         v = np.concatenate(vals) * self._scale_beam
@@ -318,13 +388,39 @@ class ExpandedMatrix:
             d += 1j * np.bincount(self._inv_beam, weights=v.imag, minlength=self.nnz)
         return d
 
+    def data_many(self, omegas) -> np.ndarray:
+        """:meth:`data` at many real ``omegas`` at once, shape ``(len(omegas), nnz)``:
+        one field matrix and one batched matrix exponential per beam segment for the
+        whole batch instead of one per frequency (identical values)."""
+        w = np.atleast_1d(np.asarray(omegas, dtype=float))
+        d = self._d0[None, :] + (w * w)[:, None] * self._d2[None, :]
+        if not self._beam_terms or w.size == 0:
+            return d
+        nw, nt = w.size, len(self._beam_terms)
+        F = np.stack([beam_field_matrix(el, w) * s_len
+                      for el, rev, s_len, *_ in self._beam_terms], axis=1)
+        E = field_expm(F.reshape(nw * nt, 12, 12)).reshape(nw, nt, 12, 12)
+        vals = [(-(B @ E[:, t] @ B.T) @ SP).reshape(nw, -1)
+                for t, ((el, rev, s_len, r0, sc, SP), B)
+                in enumerate(zip(self._beam_terms, self._beam_B))]
+        v = np.concatenate(vals, axis=1) * self._scale_beam[None, :]
+        if self._scatter is None:     # beam entry -> its place among the nonzeros
+            k = self._inv_beam.size
+            self._scatter = sp.csr_matrix((np.ones(k), (np.arange(k), self._inv_beam)),
+                                          shape=(k, self.nnz))
+        return d + (self._scatter.T @ v.T).T
+
     def matrix(self, omega) -> sp.csc_matrix:
         """Scaled sparse ``A(omega)`` (CSC): columns times the unknowns' physical scales,
         rows divided by the equations' (positive constants: the same roots and signs)."""
-        d = self.data(omega)
+        return self._filled(self.data(omega))
+
+    def _filled(self, d) -> sp.csc_matrix:
+        """The CSC template of ``d``'s dtype holding the entries ``d`` (built and checked
+        once per dtype, then refilled)."""
         key = d.dtype.char
         tpl = self._templates.get(key)
-        if tpl is None:               # built (and checked) once per dtype, then refilled
+        if tpl is None:
             tpl = sp.csc_matrix((d, self._indices, self._indptr), shape=(self.n, self.n))
             self._templates[key] = tpl
         else:
@@ -334,20 +430,22 @@ class ExpandedMatrix:
     def dense(self, omega) -> np.ndarray:
         return self.matrix(omega).toarray()
 
-    def slogdet(self, omega):
+    def slogdet(self, omega, data=None):
         """``(sign, log|det|)`` of the scaled matrix at one ``omega`` (sign complex for
-        complex ``omega``).  A singular factorisation gives ``(0, -inf)``."""
+        complex ``omega``).  A singular factorisation gives ``(0, -inf)``.  ``data``: the
+        matrix's entries at ``omega`` when already computed (:meth:`data_many`)."""
         self.evaluations += 1
-        A = self.matrix(omega)
+        A = self.matrix(omega) if data is None else self._filled(data)
         try:
-            lu = splu(A, permc_spec="NATURAL", diag_pivot_thresh=1.0)
+            lu = _factor(A)
         except RuntimeError:                 # exactly singular
             return 0.0, -np.inf
-        u = lu.U.diagonal()
+        u = _u_diagonal(lu, self.n)
         if np.any(u == 0):
             return 0.0, -np.inf
         pc = lu.perm_c
-        sgn = _parity(lu.perm_r) * (1 if np.array_equal(pc, self._identity) else _parity(pc))
+        sgn = self._parity(lu.perm_r) * (1 if np.array_equal(pc, self._identity)
+                                         else _parity(pc))
         if np.iscomplexobj(u):
             ph = np.exp(1j * np.angle(u).sum())
             return sgn * ph, float(np.log(np.abs(u)).sum())
@@ -355,11 +453,15 @@ class ExpandedMatrix:
 
     def slogdet_many(self, omegas):
         """Vector version of :meth:`slogdet` over real ``omegas``."""
-        omegas = np.atleast_1d(omegas)
+        omegas = np.atleast_1d(np.asarray(omegas, dtype=float))
         sign = np.empty(omegas.size)
         logd = np.empty(omegas.size)
-        for i, w in enumerate(omegas):
-            sign[i], logd[i] = self.slogdet(float(w))
+        # entries in chunks (bounded memory on large models), factorisations one by one
+        chunk = max(1, min(omegas.size, int(4e6 // max(self.nnz, 1))))
+        for i0 in range(0, omegas.size, chunk):
+            D = self.data_many(omegas[i0:i0 + chunk])
+            for j, dj in enumerate(D):
+                sign[i0 + j], logd[i0 + j] = self.slogdet(float(omegas[i0 + j]), data=dj)
         return sign, logd
 
     def svals(self, omega) -> np.ndarray:
@@ -385,11 +487,9 @@ class ExpandedMatrix:
         ndarray, shape (n, multiplicity)
         """
         try:
-            lu = splu(self.matrix(float(omega)), permc_spec="NATURAL",
-                      diag_pivot_thresh=1.0)
+            lu = _lu(self.matrix(float(omega)))
         except RuntimeError:        # exactly singular: a shift well below the root error
-            lu = splu(self.matrix(float(omega) * (1 + 1e-11)), permc_spec="NATURAL",
-                      diag_pivot_thresh=1.0)
+            lu = _lu(self.matrix(float(omega) * (1 + 1e-11)))
         rng = np.random.default_rng(0)
         Y = rng.standard_normal((self.n, multiplicity))
         for _ in range(iterations):

@@ -29,7 +29,7 @@ import scipy.linalg
 
 from mstmm.assembly import beam_segments_for
 from mstmm.elements import Beam, Hinge, RigidBody, skew
-from mstmm.transfer import beam_frame, beam_states_along
+from mstmm.transfer import beam_field_matrix, beam_frame, field_expm, frame_blocks
 
 DIRS = ("x", "y", "z", "rx", "ry", "rz")
 
@@ -65,17 +65,34 @@ def _beam_along(shape, beam, s_in):
     """States at distances ``s_in`` from a beam's input end, each propagated from the
     nearest preceding segment start (see :class:`~mstmm.assembly.Assembler`), so the
     ``cosh(beta L)`` growth of one long transfer never amplifies the null vector's error."""
-    oe = shape.system.topology.elements[beam.id]
-    starts = shape.inputs[beam.id]
-    k = len(starts)
-    h = beam.length / k
-    s_in = np.atleast_1d(np.asarray(s_in, dtype=float))
-    seg = np.clip((s_in // h).astype(int), 0, k - 1)
-    out = np.empty((s_in.size, 12))
-    for j in np.unique(seg):
-        idx = np.nonzero(seg == j)[0]
-        out[idx] = beam_states_along(beam, shape.omega, oe.beam_reversed, s_in[idx] - j * h,
-                                     starts[j][:, None])[:, :, 0]
+    return _beams_along(shape, [(beam, s_in)])[0]
+
+
+def _beams_along(shape, requests):
+    """:func:`_beam_along` for several ``(beam, s_in)`` at once: one batched exponential
+    for every point of every beam, each applied to its segment's start state."""
+    topo = shape.system.topology
+    A_all, Z_all, B_all, sizes = [], [], [], []
+    for beam, s_in in requests:
+        oe = topo.elements[beam.id]
+        starts = shape.inputs[beam.id]
+        k = len(starts)
+        h = beam.length / k
+        s_in = np.atleast_1d(np.asarray(s_in, dtype=float))
+        seg = np.clip((s_in // h).astype(int), 0, k - 1)
+        A = beam_field_matrix(beam, np.array([shape.omega]))[0]
+        A_all.append(A[None] * (s_in - seg * h)[:, None, None])
+        B = frame_blocks(beam_frame(beam, oe.beam_reversed))
+        Z_all.append(np.stack([starts[j] for j in seg]) @ B)          # B^T z per point
+        B_all.append(B)
+        sizes.append(s_in.size)
+    if not requests:
+        return []
+    E = field_expm(np.concatenate(A_all))
+    out, i = [], 0
+    for B, Z0, m in zip(B_all, Z_all, sizes):
+        out.append(np.einsum("mjk,mk->mj", E[i:i + m], Z0) @ B.T)
+        i += m
     return out
 
 
@@ -102,8 +119,12 @@ class ModeShape:
         return self.omega / (2 * np.pi)
 
     def scaled(self, c: float) -> "ModeShape":
-        return ModeShape(self.system, self.omega, self.z * c,
-                         {k: [v * c for v in vs] for k, vs in self.inputs.items()})
+        out = ModeShape(self.system, self.omega, self.z * c,
+                        {k: [v * c for v in vs] for k, vs in self.inputs.items()})
+        for name in ("mass_coordinates", "strain_coordinates"):   # linear in the shape
+            if name in self.__dict__:
+                out.__dict__[name] = {k: v * c for k, v in self.__dict__[name].items()}
+        return out
 
     # ------------------------------------------------------------------ motion
     def body_motion(self, eid: int):
@@ -148,6 +169,10 @@ class ModeShape:
     def mass_coords(self, quad_omega: float) -> dict:
         """Mass coordinates with beam quadrature chosen for ``quad_omega``."""
         out = {}
+        beams = [b for b in self.system.bodies if isinstance(b, Beam) and b.rho > 0]
+        quad = {b.id: _gauss(b, quad_omega) for b in beams}
+        along = dict(zip([b.id for b in beams],
+                         _beams_along(self, [(b, quad[b.id][0]) for b in beams])))
         for b in self.system.bodies:
             if isinstance(b, RigidBody):
                 if b.mass == 0:
@@ -155,10 +180,10 @@ class ModeShape:
                 p1, r, th = self.body_motion(b.id)
                 vC = r - skew(b.cm - p1) @ th
                 out[b.id] = np.concatenate([np.sqrt(b.mass) * vC, _sqrtm_psd(b.inertia) @ th])
-            elif b.rho > 0:
+            elif b.id in along:
                 oe = self.system.topology.elements[b.id]
-                s, w = _gauss(b, quad_omega)
-                Z = _beam_along(self, b, s)
+                s, w = quad[b.id]
+                Z = along[b.id]
                 R = beam_frame(b, oe.beam_reversed)
                 th_x = Z[:, 3:6] @ R[:, 0]
                 out[b.id] = np.concatenate([
@@ -169,6 +194,10 @@ class ModeShape:
     def strain_coords(self, quad_omega: float) -> dict:
         """Strain coordinates with beam quadrature chosen for ``quad_omega``."""
         out = {}
+        beams = [el for el in self.system.elements if isinstance(el, Beam)]
+        quad = {b.id: _gauss(b, quad_omega) for b in beams}
+        along = dict(zip([b.id for b in beams],
+                         _beams_along(self, [(b, quad[b.id][0]) for b in beams])))
         for el in self.system.elements:
             if isinstance(el, Hinge):
                 MQ = self.hinge_forces(el.id)
@@ -180,8 +209,8 @@ class ModeShape:
                 out[el.id] = np.concatenate([q_loc * ft, m_loc * fr])
             elif isinstance(el, Beam):
                 oe = self.system.topology.elements[el.id]
-                s, w = _gauss(el, quad_omega)
-                Z = _beam_along(self, el, s)
+                s, w = quad[el.id]
+                Z = along[el.id]
                 R = beam_frame(el, oe.beam_reversed)
                 m_loc = Z[:, 6:9] @ R
                 q_loc = Z[:, 9:12] @ R

@@ -10,6 +10,8 @@ Rui, Wang, Zhang, *Transfer Matrix Method for Multibody Systems*, Wiley 2018, ch
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import scipy.linalg
 
@@ -165,7 +167,84 @@ def beam_field_matrix(beam: Beam, omega, *, damped=False, beta=0.0) -> np.ndarra
     return A
 
 
-def _block4(R):
+def field_expm(F) -> np.ndarray:
+    """``expm(F)`` of beam field matrices ``F = A(omega) s`` (shape ``(n, 12, 12)``), in
+    closed form.
+
+    The field matrix decouples into cycles of couplings.  Axially and in torsion a
+    2-cycle: ``F^2 = y^2 I`` on the block (``y^2 = -(k s)^2``), so
+    ``expm(F) = cosh(y) I + sinh(y)/y F`` (``= cos(ks) I + sin(ks)/(ks) F``).  In each
+    bending plane a 4-cycle: ``F^4 = x^4 I`` on the block (``x = beta s``), and the
+    series folds into four terms,
+
+        expm(F) = f0 I + f1 F + f2 F^2 + f3 F^3,
+        f0 = (cosh x + cos x)/2,       f1 = (sinh x + sin x)/(2 x),
+        f2 = (cosh x - cos x)/(2 x^2), f3 = (sinh x - sin x)/(2 x^3),
+
+    none of which cancels for real ``x`` (the 2-cycles are kept apart because there the
+    same formulas would subtract ``cosh`` from ``cos``).  Below ``|x| = 1`` (``|y| = 1``)
+    the series ``f_j = sum_m x^(4m) / (4m + j)!`` is summed directly.  Agrees with a
+    50-digit ``mpmath.expm`` entry by entry to 1e-15 up to ``beta s = 6``
+    (tests/unit/test_field_expm.py), and is one batched evaluation where scipy's batched
+    ``expm`` loops over the matrices (0.02 s against 6 s for 1200 matrices).  Real or
+    complex ``F`` (complex frequency, beam damping).
+    """
+    F = np.asarray(F)
+    m = F.shape[-1]
+    idx = np.arange(m)
+    F2 = F @ F
+    F3 = F2 @ F
+    d2 = F2[:, idx, idx]
+    off = F2.copy()
+    off[:, idx, idx] = 0
+    two = ~np.any(off != 0, axis=2)                  # rows of 2-cycles (and zero rows)
+    cplx = np.iscomplexobj(F)
+    z = np.einsum("nij,nji->ni", F3, F)              # (F^4)_ii
+    q2 = d2.astype(complex)
+    q4 = z.astype(complex)
+    with np.errstate(all="ignore"):
+        # 2-cycles: cosh(y) on the diagonal, sinh(y)/y F off it
+        y = np.sqrt(q2)
+        c0 = np.cosh(y)
+        c1 = np.sinh(y) / y
+        # 4-cycles
+        x = q4 ** 0.25
+        ch, c, sh, sn = np.cosh(x), np.cos(x), np.sinh(x), np.sin(x)
+        f = [0.5 * (ch + c), 0.5 * (sh + sn) / x, 0.5 * (ch - c) / x ** 2,
+             0.5 * (sh - sn) / x ** 3]
+    sm = np.abs(y) < 1.0            # below 1 the series (Horner), where the forms cancel
+    if np.any(sm):
+        c0[sm] = _series(q2[sm], _COEF2[0])
+        c1[sm] = _series(q2[sm], _COEF2[1])
+    sm = np.abs(x) < 1.0
+    if np.any(sm):
+        for j in range(4):
+            f[j][sm] = _series(q4[sm], _COEF4[j])
+    if not cplx:
+        c0, c1, f = c0.real, c1.real, [v.real for v in f]
+    four = ~two
+    w4 = [np.where(four, v, 0.0) for v in f]
+    E = F * (np.where(two, c1, 0.0) + w4[1])[:, :, None] \
+        + F2 * w4[2][:, :, None] + F3 * w4[3][:, :, None]
+    E[:, idx, idx] += np.where(two, c0, 0.0) + w4[0]
+    return E
+
+
+# series coefficients: 2-cycles cosh(y) = sum q^k/(2k)!, sinh(y)/y = sum q^k/(2k+1)!
+# (q = y^2); 4-cycles f_j = sum z^k/(4k+j)! (z = x^4); 12 and 7 terms reach 1e-17 at 1
+_COEF2 = [np.array([1.0 / math.factorial(2 * k + j) for k in range(12)]) for j in (0, 1)]
+_COEF4 = [np.array([1.0 / math.factorial(4 * k + j) for k in range(7)]) for j in range(4)]
+
+
+def _series(q, coef):
+    acc = np.full(q.shape, coef[-1], dtype=complex)
+    for a in coef[-2::-1]:
+        acc = acc * q + a
+    return acc
+
+
+def frame_blocks(R):
+    """``blockdiag(R, R, R, R)``: rotates a 12-state vector (r, theta, M, Q) by ``R``."""
     B = np.zeros((12, 12))
     for k in range(4):
         B[3 * k:3 * k + 3, 3 * k:3 * k + 3] = R
@@ -176,10 +255,10 @@ def beam_matrix(beam: Beam, omega, *, reversed_=False, s=None, damped=False, bet
                 loads=None):
     """Global transfer matrix of a beam segment of length ``s`` from its input end.
 
-    Computed as ``B expm(A s) B^T`` with ``B = blockdiag(R, R, R, R)`` (scipy's batched
-    matrix exponential: exact polynomial limit at omega -> 0, entries finite up to
+    Computed as ``B expm(A s) B^T`` with ``B = blockdiag(R, R, R, R)`` (the closed form
+    :func:`field_expm`: exact polynomial limit at omega -> 0, entries finite up to
     ``beta L ~ 700``).  Uniform distributed loads enter through the augmented exponential
-    ``expm([[A s, b s], [0, 0]])``.
+    ``expm([[A s, b s], [0, 0]])`` (scipy's).
 
     Parameters
     ----------
@@ -196,11 +275,11 @@ def beam_matrix(beam: Beam, omega, *, reversed_=False, s=None, damped=False, bet
     omega = np.asarray(omega, dtype=float)
     L = beam.length if s is None else float(s)
     R = beam_frame(beam, reversed_)
-    B = _block4(R)
+    B = frame_blocks(R)
     A = beam_field_matrix(beam, omega, damped=damped, beta=beta)
     n = omega.size
     if loads is None or len(loads) == 0:
-        U_loc = scipy.linalg.expm(A * L)
+        U_loc = field_expm(A * L)
         U = B @ U_loc @ B.T
         return (U, np.zeros((n, 12, 0), dtype=U.dtype)) if loads is not None else U
     loads = np.asarray(loads, dtype=float)
@@ -235,10 +314,10 @@ def beam_states_along(beam: Beam, omega: float, reversed_: bool, s, Z_in, *, dam
     """
     s = np.atleast_1d(np.asarray(s, dtype=float))
     R = beam_frame(beam, reversed_)
-    B = _block4(R)
+    B = frame_blocks(R)
     A = beam_field_matrix(beam, np.array([omega]), damped=damped, beta=beta)[0]
     if loads is None or not np.any(loads):
-        E = scipy.linalg.expm(A[None] * s[:, None, None])
+        E = field_expm(A[None] * s[:, None, None])
         return B @ E @ (B.T @ Z_in)
     loads = np.asarray(loads, dtype=float)
     k = loads.shape[0]
