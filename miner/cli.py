@@ -33,8 +33,12 @@ def register(subparsers):
     st.add_argument("--cases", type=int, help="only the first K combinations (default 729)")
     st.add_argument("--scheduler", help="Dask scheduler ADDRESS (default: local processes)")
     st.add_argument("--workers", type=int, help="local processes (default 2)")
-    st.add_argument("--batch", type=int, help="cases integrated together per task")
-    st.add_argument("--t-end", type=float, help="simulated time [s] (default 20)")
+    st.add_argument("--batch", type=int, help="cases integrated together per task (default 24)")
+    st.add_argument("--t-end", type=float,
+                    help="simulated time [s] (default: t-drop + 18 s, i.e. 20 s; study 2: 32 s)")
+    st.add_argument("--t-drop", type=float,
+                    help="transient dropped [s] (default 2 s; study 2: 14 s, its dampings fall "
+                         "to 15 %%)")
     st.add_argument("--out", default="miner_study", help="output directory (default miner_study)")
     st.add_argument("--model", help="miner parameter TOML (default: bundled Mobile Miner 22H)")
     st.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
@@ -67,19 +71,27 @@ def _cmd_modes(args):
     doc = {"model": par.source, "modes": [], "units": {"frequency_hz": "Hz"}}
     extra = {}
     if args.crosscheck:
-        extra["control_hz"] = modal.control_frequencies(res.linearised)
+        cm = modal.control_modes(par)
+        extra["control_hz"] = cm.undamped_hz
+        extra["control_damped_hz"] = cm.damped_hz
+        extra["control_damping_ratio"] = cm.zeta
         extra["mstmm_hz"] = modal.mstmm_frequencies(par)
     for i, m in enumerate(res.modes):
         ref = res.reference_hz[i]
         d = {"n": i + 1, "frequency_hz": m.frequency_hz, "description": m.description,
-             "damping_ratio": m.damping_ratio, "reference_hz": ref,
-             "rel_error_pct": 100 * (m.frequency_hz / ref - 1)}
+             "damped_frequency_hz": m.damped_hz, "damping_ratio": m.damping_ratio,
+             "reference_hz": ref, "rel_error_pct": 100 * (m.frequency_hz / ref - 1)}
         for k, v in extra.items():
             d[k] = float(v[i])
         doc["modes"].append(d)
     if extra:
-        doc["max_rel_diff_control"] = float(max(abs(d["control_hz"] / d["frequency_hz"] - 1) for d in doc["modes"]))
-        doc["max_rel_diff_mstmm"] = float(max(abs(d["mstmm_hz"] / d["frequency_hz"] - 1) for d in doc["modes"]))
+        ms = doc["modes"]
+        doc["max_rel_diff_control"] = float(max(abs(d["control_hz"] / d["frequency_hz"] - 1) for d in ms))
+        doc["max_rel_diff_control_damped"] = float(max(
+            abs(d["control_damped_hz"] / d["damped_frequency_hz"] - 1) for d in ms))
+        doc["max_abs_diff_control_damping_ratio"] = float(max(
+            abs(d["control_damping_ratio"] - d["damping_ratio"]) for d in ms))
+        doc["max_rel_diff_mstmm"] = float(max(abs(d["mstmm_hz"] / d["frequency_hz"] - 1) for d in ms))
     doc["reference"] = "thesis Table 1 (case 64)"
     doc["elapsed_s"] = time.perf_counter() - t0
     if args.json:
@@ -87,9 +99,12 @@ def _cmd_modes(args):
     else:
         for d in doc["modes"]:
             print(f"{d['n']}  {d['frequency_hz']:8.3f} Hz  (Table 1: {d['reference_hz']:5.1f} Hz, "
-                  f"{d['rel_error_pct']:+.2f} %)  zeta {d['damping_ratio']:.3f}  {d['description']}")
+                  f"{d['rel_error_pct']:+.2f} %)  damped {d['damped_frequency_hz']:8.3f} Hz  "
+                  f"zeta {d['damping_ratio']:.3f}  {d['description']}")
         if extra:
-            print(f"python-control max rel. diff {doc['max_rel_diff_control']:.1e}, "
+            print(f"python-control max rel. diff {doc['max_rel_diff_control']:.1e} (damped "
+                  f"{doc['max_rel_diff_control_damped']:.1e}, zeta "
+                  f"{doc['max_abs_diff_control_damping_ratio']:.1e}), "
                   f"MSTMM {doc['max_rel_diff_mstmm']:.1e}")
     return 0
 
@@ -131,14 +146,18 @@ def _cmd_simulate(args):
 def _cmd_study(args):
     from miner.studies import run_study
     from miner.report import dominant
-    res = run_study(args.N, n_cases=args.cases, out_dir=args.out, scheduler=args.scheduler,
-                    workers=args.workers, batch=args.batch, progress=not args.no_progress,
-                    model_path=args.model, t_end=args.t_end)
+    try:
+        res = run_study(args.N, n_cases=args.cases, out_dir=args.out, scheduler=args.scheduler,
+                        workers=args.workers, batch=args.batch, progress=not args.no_progress,
+                        model_path=args.model, t_end=args.t_end, t_drop=args.t_drop)
+    except ValueError as err:
+        raise SystemExit(f"ufcmt miner study: error: {err}")
     doc = {"study": res.study, "cases": len(res.records), "computed": res.computed,
            "skipped": res.skipped, "table": str(res.table),
            "report": str(res.report) if res.report else None,
            "figures": [str(f) for f in res.figures], "elapsed_s": res.elapsed_s,
-           "cpu_s": res.cpu_s,
+           "cpu_s": res.cpu_s, "load_average": res.load_average,
+           "t_end_s": res.records[0]["t_end_s"], "t_drop_s": res.records[0]["t_drop_s"],
            "extremes": res.extremes,
            "dominant": {ch: {"parameter": n, "effect": e} for ch, (n, e) in dominant(res.effects).items()}}
     if args.json:

@@ -2,11 +2,22 @@
 
 1. **sympy linearisation**: ``K = -dF/dq`` and ``C = -dF/du`` differentiated symbolically
    (miner.model) and evaluated at the operating point, the undamped generalised
-   eigenproblem ``K v = omega^2 M v`` (scipy.linalg.eigh);
-2. **python-control** on the same state space ``z = (q, u)``, ``A = [[0, I], [-M^-1 K,
-   -M^-1 C]]`` (eq. 10), its poles;
-3. **MSTMM**: the same linearised rigid bodies and springs written as an mstmm model file
-   (:func:`mstmm_model_text`) and solved by ``mstmm.natural_frequencies``.
+   eigenproblem ``K v = omega^2 M v`` (scipy.linalg.eigh), and the damped poles of the
+   state space ``z = (q, u)``, ``A = [[0, I], [-M^-1 K, -M^-1 C]]`` (eq. 10);
+2. **python-control** on a state space of its own: ``M``, ``K``, ``C`` from the hand
+   assembly of :mod:`miner.assembly` (numpy rigid-body Jacobians and a finite-difference
+   gravity Hessian, from the parameters alone: no sympy), its poles
+   (:func:`control_modes`);
+3. **MSTMM**: the same rigid bodies and springs written as an mstmm model file from the
+   parameters (:func:`mstmm_model_text`: masses, inertias, hinge points and frames,
+   spring stiffnesses, and gravity's geometric stiffness of the boom by a closed form
+   written here) and solved by ``mstmm.natural_frequencies``.
+
+What is shared: the parameter file and its operating point (and the dampings, computed
+once from the file, :mod:`miner.params`).  What is not: (1) is sympy's Lagrange method
+and symbolic Jacobians; (2) is a numpy assembly that never calls :mod:`miner.model`;
+(3) neither, and mstmm finds its frequencies by transfer matrices, not by an
+eigensolver on ``M`` and ``K``.
 
 The wheel's rotation ``phi`` has no spring: it is the zero-frequency mode, left out (so
 six modes remain, as in thesis Tables 1-4).  With the spin free, the wheel's inertia
@@ -75,8 +86,10 @@ class Mode:
 
     Attributes
     ----------
-    frequency_hz : float  [Hz]
-    damping_ratio : float  (from the damped state space, the pole nearest in frequency)
+    frequency_hz : float  [Hz]  undamped (``K v = omega^2 M v``)
+    damping_ratio : float  ``-Re(lambda) / |lambda|`` of the damped state space's pole
+        paired with this mode (eq. 10)
+    damped_hz : float  [Hz]  ``Im(lambda) / 2 pi`` of that pole
     shape : ndarray, shape (7,)  mass-normalised
     energy : ndarray, shape (7,)  kinetic-energy fraction per coordinate
     description : str  named after the coordinates carrying most of the energy
@@ -87,6 +100,7 @@ class Mode:
     shape: np.ndarray
     energy: np.ndarray
     description: str
+    damped_hz: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -121,37 +135,120 @@ def undamped(lin: Linearised):
     return w2[keep], V[:, keep]
 
 
+@dataclass(frozen=True)
+class StateSpaceModes:
+    """Poles of the damped state space (eq. 8-10), one pair per mode, in the order of
+    the undamped modes they pair with.
+
+    Attributes
+    ----------
+    undamped_hz : ndarray, shape (6,)  [Hz]  ``sqrt(eig(K, M)) / 2 pi``
+    damped_hz : ndarray, shape (6,)  [Hz]  ``Im(lambda) / 2 pi``
+    natural_hz : ndarray, shape (6,)  [Hz]  ``|lambda| / 2 pi``
+    zeta : ndarray, shape (6,)  ``-Re(lambda) / |lambda|``
+    """
+
+    undamped_hz: np.ndarray
+    damped_hz: np.ndarray
+    natural_hz: np.ndarray
+    zeta: np.ndarray
+
+
+def pole_pairs(poles, undamped_hz) -> StateSpaceModes:
+    """Pair the oscillatory poles (``Im > 0``, the zero wheel-rotation poles left out)
+    one to one with the undamped modes, by least total ``|log(|lambda| / omega)|``."""
+    from scipy.optimize import linear_sum_assignment
+    lam = np.asarray(poles)
+    w = 2 * math.pi * np.asarray(undamped_hz, float)
+    osc = lam[(lam.imag > 1e-9 * w.max()) & (np.abs(lam) > 1e-6 * w.min())]
+    if len(osc) != len(w):
+        raise RuntimeError(f"modal: {len(osc)} oscillatory pole pairs for {len(w)} modes "
+                           "(an overdamped mode?)")
+    cost = np.abs(np.log(np.abs(osc)[:, None] / w[None, :]))
+    r, c = linear_sum_assignment(cost)
+    lam_sorted = np.empty(len(w), complex)
+    lam_sorted[c] = osc[r]
+    return StateSpaceModes(np.asarray(undamped_hz, float), lam_sorted.imag / (2 * math.pi),
+                           np.abs(lam_sorted) / (2 * math.pi),
+                           -lam_sorted.real / np.abs(lam_sorted))
+
+
+def state_space_modes(lin: Linearised) -> StateSpaceModes:
+    """Undamped frequencies and the damped poles of eq. (10) of one linearisation."""
+    w2, _ = undamped(lin)
+    f = np.sqrt(w2) / (2 * math.pi)
+    return pole_pairs(np.linalg.eigvals(lin.state_space(damped=True)), f)
+
+
 def modes(par: MinerParams) -> ModalResult:
     """The six modes of the reference machine (sympy linearisation)."""
     lin = linearise(par)
     w2, V = undamped(lin)
-    lam = np.linalg.eigvals(lin.state_space(damped=True))
-    lam = lam[lam.imag > 1e-9]
+    ss = state_space_modes(lin)
     out = []
     for j in range(len(w2)):
         v = V[:, j]
         e = v * (lin.M @ v)
         e = np.abs(e) / np.abs(e).sum()
         f = math.sqrt(w2[j]) / (2 * math.pi)
-        near = lam[np.argmin(np.abs(np.abs(lam) - 2 * math.pi * f))] if len(lam) else np.nan
-        zeta = float(-near.real / abs(near)) if len(lam) else float("nan")
-        out.append(Mode(f, zeta, v, e, describe(e)))
+        out.append(Mode(f, float(ss.zeta[j]), v, e, describe(e), float(ss.damped_hz[j])))
     return ModalResult(out, TABLE1_HZ, lin)
 
 
-def control_frequencies(lin: Linearised) -> np.ndarray:
-    """Undamped frequencies [Hz] from python-control's poles of the state space."""
+def hand_linearised(par: MinerParams) -> Linearised:
+    """``M``, ``K``, ``C`` of the hand assembly (:mod:`miner.assembly`), no sympy."""
+    from .assembly import assemble
+    a = assemble(par)
+    return Linearised(a.M, a.K, a.C, a.q_op, None)
+
+
+def control_modes(par: MinerParams) -> StateSpaceModes:
+    """python-control's modes of the hand-assembled state space (eq. 10).
+
+    ``control.ss`` of ``A`` without damping gives the undamped frequencies (its poles
+    ``+-i omega``), with damping the damped poles; ``M``, ``K``, ``C`` come from
+    :func:`hand_linearised`, not from the sympy derivation.
+    """
     import control
-    A = lin.state_space(damped=False)
-    n = A.shape[0]
-    sys = control.ss(A, np.zeros((n, 1)), np.zeros((1, n)), np.zeros((1, 1)))
-    p = np.asarray(control.poles(sys))
-    w = np.sort(np.abs(p[p.imag > 0].imag))
-    return w / (2 * math.pi)
+    lin = hand_linearised(par)
+
+    def poles(A):
+        n = A.shape[0]
+        sys = control.ss(A, np.zeros((n, 1)), np.zeros((1, n)), np.zeros((1, 1)))
+        return np.asarray(control.poles(sys))
+
+    p0 = poles(lin.state_space(damped=False))
+    w = np.abs(p0[p0.imag > 0].imag)
+    w = np.sort(w[w > 1e-6 * w.max()])
+    return pole_pairs(poles(lin.state_space(damped=True)), w / (2 * math.pi))
 
 
-def _axes(lin: Linearised, par: MinerParams):
-    """Columns: P.x, D.y, B.z at the operating point (the rotation axes of e, theta, tw)."""
+def control_frequencies(par: MinerParams) -> np.ndarray:
+    """Undamped frequencies [Hz] from python-control (see :func:`control_modes`)."""
+    return control_modes(par).undamped_hz
+
+
+def boom_gravity_stiffness(par: MinerParams) -> np.ndarray:
+    """Gravity's stiffness on the boom coordinates (e, theta, tw), shape (3, 3) [N m/rad].
+
+    The boom's and the wheel's centres lie on B.z below the pivot O4, whose height is
+    zero (O4 moves along N.z and P.z, both horizontal), and ``B.z . N.y = -sin e cos
+    theta`` (``B.z = sin theta P.x - sin e cos theta P.y + cos e cos theta P.z``, and
+    P.y = N.y), so ``V_g = g (m2 L2 + m3 (L2 + L3)) sin e cos theta``, independent of
+    the twist and of the other coordinates; its Hessian at (e, theta) is returned.
+    """
+    v = par.values
+    mL = v["m2"] * v["L2"] + v["m3"] * (v["L2"] + v["L3"])
+    e, th = par.tilt, par.swing
+    se, ce, st, ct = math.sin(e), math.cos(e), math.sin(th), math.cos(th)
+    G = np.zeros((3, 3))
+    G[0, 0] = G[1, 1] = -v["g"] * mL * se * ct
+    G[0, 1] = G[1, 0] = -v["g"] * mL * ce * st
+    return G
+
+
+def _axes(par: MinerParams):
+    """P.x, D.y, B.z at the operating point (the rotation axes of e, theta, tw) in N."""
     e, th = par.tilt, par.swing
     Px = np.array([1.0, 0, 0])
     Dy = np.array([0.0, math.cos(e), math.sin(e)])
@@ -171,26 +268,23 @@ def _vec(v):
 
 
 def mstmm_model_text(par: MinerParams) -> str:
-    """The linearised miner as an mstmm model file (docs/model_format.md).
+    """The linearised miner as an mstmm model file (docs/model_format.md), built from
+    the physical parameters alone (no sympy).
 
     Bodies: the rear part (lumped mass, rotations held by its ground hinge), the front
     part, and the boom with the wheel merged into one rigid body (the wheel's inertia
     about its spin axis removed: the spin is free).  Hinges: ground-rear part (k1 along
     z), rear-front part at O1 (k4 along P.z, k4p about y), front part-boom at the pivot
-    O4 with the rotational stiffness of the tilt, swing and twist springs plus gravity's
-    geometric stiffness, transformed from the coordinates (e, theta, tw) to the relative
-    rotation vector and written in its principal axes.
+    O4 with the rotational stiffness ``diag(ke, k2, kt)`` of the tilt, swing and twist
+    springs plus gravity's geometric stiffness (:func:`boom_gravity_stiffness`),
+    transformed from the coordinates (e, theta, tw) to the relative rotation vector
+    (``J^-T K J^-1``, ``J = [P.x, D.y, B.z]``: exact at the equilibrium, where the
+    potential's gradient vanishes) and written in its principal axes.
     """
-    lin = linearise(par)
     v = par.values
-    Px, Dy, Bz = _axes(lin, par)
+    Px, Dy, Bz = _axes(par)
     J = np.stack([Px, Dy, Bz], axis=1)
-    idx = [Q_NAMES.index(n) for n in ("e", "theta", "tw")]
-    Kq = lin.K[np.ix_(idx, idx)]
-    others = [i for i in range(7) if i not in idx]
-    coupling = np.abs(lin.K[np.ix_(idx, others)]).max()
-    if coupling > 1e-9 * np.abs(Kq).max():
-        raise ValueError("mstmm model: the boom rotations couple elastically to other coordinates")
+    Kq = np.diag([v["ke"], v["k2"], v["kt"]]) + boom_gravity_stiffness(par)
     Ji = np.linalg.inv(J)
     Kr = Ji.T @ Kq @ Ji
     Kr = (Kr + Kr.T) / 2
@@ -278,10 +372,11 @@ def calibrate(par: MinerParams, target_hz=TABLE1_HZ, names=STIFFNESSES, *, start
     frequencies have several exact fits (the order of the modes can change), so the fit
     runs from the prior and ``starts`` seeded random starts (within a factor e^1.5) and
     returns, among the fits within 0.1 % of every target, the one closest to the prior
-    in log distance (else the fit with the smallest largest error).
+    in log distance (else the fit with the smallest largest error).  The prior is the
+    model file's ``prior`` of each parameter (its value where it has none).
     """
     from scipy.optimize import least_squares
-    prior = {n: par.values[n] for n in names}
+    prior = {n: par.priors.get(n, par.values[n]) for n in names}
     x0 = np.log([prior[n] for n in names])
     tgt = np.asarray(target_hz, float)
     lo, hi = x0 - math.log(10), x0 + math.log(10)

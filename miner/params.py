@@ -23,9 +23,6 @@ FILE_PARAMS = ("m1", "m2", "m3", "m4", "I40", "I44", "I41", "I11", "I2", "I12", 
                "L2", "L3", "g", "k1", "k2", "ke", "kt", "k4", "k4p")
 STIFFNESSES = ("k1", "k2", "ke", "kt", "k4", "k4p")
 DAMPINGS = ("c1", "c2", "ce", "ctw", "c4p", "cthp")
-#: damping -> (its stiffness, index of its coordinate in Q_NAMES)
-DAMPING_OF = {"c1": ("k1", 0), "ce": ("ke", 1), "c2": ("k2", 2), "c4p": ("k4", 3),
-              "cthp": ("k4p", 4), "ctw": ("kt", 5)}
 
 
 class ParameterError(ValueError):
@@ -73,6 +70,16 @@ class MinerParams:
     t_end, t_drop, dt : float  [s]
     damping_scale : dict  damping name -> factor (1 by default; study 2)
     source : str
+    dampings : dict  damping name -> value [N s/m, N m s/rad]
+        The reference machine's dampings, ``c_i = 2 zeta sqrt(k_i M_ii)`` with the
+        stiffnesses of the model file and ``M_ii`` the mass matrix's diagonal at the
+        operating point (:func:`miner.assembly.reference_dampings`).  Computed once
+        when the parameters are built and kept by :meth:`with_values`: a stiffness
+        study varies the stiffnesses alone, and study 2 scales these values
+        (:meth:`damping`).
+    priors : dict  name -> value
+        The hand estimates a calibrated parameter started from (the file's ``prior``
+        keys; :func:`miner.modal.calibrate` starts there).
     """
 
     values: Mapping[str, float]
@@ -90,6 +97,8 @@ class MinerParams:
     dt: float
     damping_scale: Mapping[str, float] = field(default_factory=dict)
     source: str = "<memory>"
+    dampings: Mapping[str, float] = field(default_factory=dict)
+    priors: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self):
         for n in FILE_PARAMS:
@@ -114,9 +123,24 @@ class MinerParams:
         if len(w["gage_inclination_deg"]) != w["gage_per_segment"]:
             raise ParameterError(self.source, "wheel", "gage_inclination_deg",
                                  "needs one angle per gage cutter of a segment")
+        if not self.dampings:
+            from .assembly import reference_dampings
+            object.__setattr__(self, "dampings", reference_dampings(
+                self.values, q_operating(self), self.damping_ratio))
+        for n in DAMPINGS:
+            if n not in self.dampings:
+                raise ParameterError(self.source, n, "damping", "missing")
+            _num(self.source, n, "damping", self.dampings[n], allow_zero=True)
+
+    def damping(self) -> dict:
+        """The case's dampings: the reference dampings times :attr:`damping_scale`
+        [N s/m, N m s/rad]."""
+        return {c: float(self.dampings[c]) * float(self.damping_scale.get(c, 1.0))
+                for c in DAMPINGS}
 
     def with_values(self, **changes) -> "MinerParams":
-        """A copy with some ``values`` replaced (e.g. scaled stiffnesses)."""
+        """A copy with some ``values`` replaced (e.g. scaled stiffnesses); the dampings
+        stay those of the reference machine."""
         v = dict(self.values)
         for k, x in changes.items():
             if k not in v:
@@ -147,7 +171,7 @@ def load_params(path: str | Path | None = None) -> MinerParams:
         return doc[name]
 
     pars = sect("parameters")
-    values = {}
+    values, priors = {}, {}
     for n, entry in pars.items():
         if n not in FILE_PARAMS:
             raise ParameterError(src, n, "-", f"unknown parameter; allowed: {', '.join(FILE_PARAMS)}")
@@ -156,6 +180,8 @@ def load_params(path: str | Path | None = None) -> MinerParams:
         if not str(entry.get("source", "")).strip():
             raise ParameterError(src, n, "source", "every parameter needs its source or basis")
         values[n] = _num(src, n, "value", entry["value"])
+        if "prior" in entry:
+            priors[n] = _num(src, n, "prior", entry["prior"])
     for n in FILE_PARAMS:
         if n not in values:
             raise ParameterError(src, n, "value", "missing")
@@ -187,7 +213,7 @@ def load_params(path: str | Path | None = None) -> MinerParams:
         omega=get("operating_point", "rpm") * 2 * math.pi / 60,
         ucs=get("rock", "UCS"), bts=get("rock", "BTS"), cutter=cutter, wheel=wheel,
         t_end=get("simulation", "t_end"), t_drop=get("simulation", "t_drop", allow_zero=True),
-        dt=get("simulation", "dt"), source=src)
+        dt=get("simulation", "dt"), source=src, priors=priors)
 
 
 def q_operating(par: MinerParams):

@@ -91,7 +91,7 @@ def dominant(effects: dict) -> dict:
 
 
 def study_report(study, records, effects, extremes, out: Path, *, model_path=None,
-                 elapsed_s=0.0, sweep=None, t_end=None):
+                 elapsed_s=0.0, sweep=None, t_end=None, t_drop=None):
     """Write the PNGs and ``study{N}.html``; return (list of PNG paths, report path)."""
     from mstmm.report import Report
     from .modal import modes
@@ -125,13 +125,15 @@ def study_report(study, records, effects, extremes, out: Path, *, model_path=Non
     picks = (("max DEL Fy", extremes["max_Fy"]), ("min DEL Fy", extremes["min_Fy"]))
     cases = [{k: v for k, v in next(r for r in records if r["case"] == n).items()
               if k in ("case", "study") or k.startswith("f_")} for _, n in picks]
-    pars, res = run_histories(cases, model_path, t_end)
+    pars, res = run_histories(cases, model_path, t_end, t_drop)
     fs = 1.0 / (res.t[1] - res.t[0])
     for j, ((label, case_no), par) in enumerate(zip(picks, pars)):
         series[f"case {case_no} ({label})"] = res.loads[j, :, :3]
-        fr = modes(par).frequencies_hz
-        fm[label] = fr
-        rows.append([f"case {case_no} ({label})"] + [float(x) for x in fr])
+        ms = modes(par).modes
+        fm[label] = [m.frequency_hz for m in ms]
+        rows.append([f"case {case_no} ({label}): undamped"] + [m.frequency_hz for m in ms])
+        rows.append([f"case {case_no} ({label}): damped"] + [m.damped_hz for m in ms])
+        rows.append([f"case {case_no} ({label}): damping ratio"] + [m.damping_ratio for m in ms])
     for n in STUDY_TABLES[study]:
         t = next(tb for tb in ref["table"] if tb["n"] == n)
         rows.append([f"thesis Table {n} (its case {t['case']})"] + list(map(float, t["frequencies_hz"])))
@@ -139,13 +141,32 @@ def study_report(study, records, effects, extremes, out: Path, *, model_path=Non
     p = out / f"study{study}_psd.png"; f.savefig(p, dpi=110); figs.append(p)
     s.figure(f, "Welch PSD (scipy.signal.welch, 2048-point Hann segments) of the total forces")
     s.table(["case", "mode 1 [Hz]", "mode 2", "mode 3", "mode 4", "mode 5", "mode 6"], rows,
-            caption="undamped eigenfrequencies of the extreme cases beside the thesis's tables "
-                    "(the thesis's case numbers follow its own, unpublished order)")
+            caption="modes of the extreme cases from the state-space eigenproblem (eq. 8-10): "
+                    "undamped frequency, damped frequency Im(lambda)/2 pi and damping ratio, "
+                    "beside the thesis's tables (the thesis's case numbers follow its own, "
+                    "unpublished order; which of its frequencies it printed is not said)")
+    if study == 2:
+        s.table(*damped_spread(records),
+                caption="damped frequencies over all combinations of the study (the undamped "
+                        "ones do not change: only the dampings do)")
     rep.setting("Wöhler exponent", 3.0)
     rep.setting("reference cycles", "record duration x 1 Hz")
     rep.setting("integrator", "fixed-step RK4, dt from the model file (2 ms)")
+    rep.setting("simulated / dropped [s]", f"{records[0].get('t_end_s')} / {records[0].get('t_drop_s')}")
     path = rep.write(out / f"study{study}.html")
     return figs, path
+
+
+def damped_spread(records):
+    """(header, rows): min, reference and max damped frequency of each mode over the
+    records, and the same for the damping ratio."""
+    head = ["", "mode 1", "mode 2", "mode 3", "mode 4", "mode 5", "mode 6"]
+    rows = []
+    for key, unit in (("damped_hz", "[Hz]"), ("zeta", "[-]")):
+        a = np.array([[r[f"mode{k}_{key}"] for k in range(1, 7)] for r in records])
+        rows.append([f"{key} min {unit}"] + list(a.min(0)))
+        rows.append([f"{key} max {unit}"] + list(a.max(0)))
+    return head, rows
 
 
 def simulation_figure(res):

@@ -6,7 +6,7 @@ rows of ``M u' = F`` (eq. 7) with ``phi'' = 0``, and the seventh row gives the m
 The integrator is the classical fixed-step Runge-Kutta method (RK4) applied to the whole
 batch at once, so that one numpy evaluation serves every case of a study; the step is a
 model-file setting (2 ms: ``omega dt <= 0.6`` for the stiffest mode with the cutting
-contact, the step-halving check is in tests/miner/test_simulate.py).
+contact, the step-halving check is in tests/miner/test_simulate_study.py).
 
 References
 ----------
@@ -22,7 +22,7 @@ import numpy as np
 
 from .loads import CutterLayout, CutterModel, reference_layout
 from .model import P_NAMES, generated_model
-from .params import DAMPING_OF, MinerParams, base_vector, q_operating
+from .params import MinerParams, base_vector, q_operating
 
 #: recorded load channels (thesis 6.3, 7.2)
 CHANNELS = ("Fx", "Fy", "Fz", "Mx", "My", "Mz", "Mswing", "Mtilt")
@@ -61,17 +61,12 @@ def operating_frames(par: MinerParams):
     return g.wheel_centre(q, z, p, z)[0], g.wheel_dcm(q, z, p, z)[0]
 
 
-def damping_values(par: MinerParams, p: np.ndarray) -> dict:
-    """Dampings ``c = 2 zeta sqrt(k m_ii) * scale`` with ``m_ii`` the mass-matrix diagonal
-    at the operating point [N s/m, N m s/rad]."""
-    g = generated_model()
-    q = q_operating(par)[None]
-    z = np.zeros((1, 7))
-    M = g.mass_matrix(q, z, p[None], z)[0]
-    out = {}
-    for c, (k, i) in DAMPING_OF.items():
-        out[c] = 2 * par.damping_ratio * np.sqrt(par.values[k] * M[i, i]) * par.damping_scale.get(c, 1.0)
-    return out
+def damping_values(par: MinerParams, p: np.ndarray | None = None) -> dict:
+    """The case's dampings [N s/m, N m s/rad]: the reference machine's (10 % of critical
+    per uncoupled coordinate with the model file's stiffnesses, fixed when the
+    parameters are loaded) times the study-2 scale; a stiffness change does not move
+    them (:attr:`miner.params.MinerParams.dampings`)."""
+    return par.damping()
 
 
 def prepare(par: MinerParams, layout: CutterLayout | None = None, *, preload: bool = True) -> Prepared:
@@ -178,15 +173,16 @@ def simulate(cases: list[Prepared], *, t_end: float | None = None, t_drop: float
     dcm_T = g.wheel_dcm(q_op * np.r_[np.ones(6), 0.0], z7, P, z7)
     cm = CutterModel(par, layout, centre_op, dcm_T)
     tm = Timing()
-    # column-major inputs: the generated code reads q[..., i], p[..., i] column by column,
-    # contiguous in this layout (~12 % faster per call at B = 365)
-    P = np.asfortranarray(P)
-    loads7 = np.zeros((B, 7), order="F")
+    # numpy code: column-major inputs (it reads q[..., i], p[..., i] column by column,
+    # ~12 % faster per call at B = 365); compiled code: one case per row
+    order = "C" if g.backend == "c" else "F"
+    P = np.asarray(P, order=order)
+    loads7 = np.zeros((B, 7), order=order)
     ik = [_IDX[n] for n in ("k2", "c2", "theta0", "ke", "ce", "e0")]
 
     def rhs(t, y):
         c0 = time.perf_counter()
-        q = np.empty((B, 7), order="F"); u = np.empty((B, 7), order="F")
+        q = np.empty((B, 7), order=order); u = np.empty((B, 7), order=order)
         q[:, :6] = y[:, :6]; q[:, 6] = omega * t
         u[:, :6] = y[:, 6:]; u[:, 6] = omega
         kin = g.kinematics(q, u, P, loads7)

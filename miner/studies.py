@@ -11,14 +11,15 @@ Case numbering (ours; the thesis does not give its order): case ``n = 1 + sum_j 
 3^(5-j)`` with digit ``d_j`` in {0, 1, 2} for the levels (low, reference, high) of the
 parameters in the order listed above; study 2's levels are (35, 25, 15 %).  Each record
 holds the case's levels, the DELs of the eight load channels (miner.fatigue), the mean
-loads and the six undamped eigenfrequencies of the case.
+loads, and the case's six modes from the state-space eigenproblem (eq. 8-10): undamped
+frequency ``mode{k}_hz``, damped frequency ``mode{k}_damped_hz`` (``Im lambda / 2 pi``)
+and damping ratio ``mode{k}_zeta``.
 """
 
 from __future__ import annotations
 
 import functools
 import itertools
-import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,6 +37,16 @@ STUDY_TITLES = {1: "stiffness +-10 %", 2: "damping 35/25/15 % of the reference",
                 3: "stiffness +-10 %, gage cutters removed", 4: "stiffness +-10 %, new cutter pattern"}
 #: thesis tables of the extreme cases of each study (miner/data/thesis_reference.toml)
 STUDY_TABLES = {1: (1, 2), 2: (3, 4), 3: (), 4: ()}
+#: transient dropped [s] where it differs from the model file's 2 s (thesis 7.1).  Study
+#: 2 lowers every damping to 15 % of the reference: the slowest mode's decay rate
+#: zeta*omega falls with it, so the same decay as the reference's in 2 s takes
+#: 2 s / 0.15 = 13.3 s; 14 s are dropped and the same 18 s kept (t_end 32 s).  Measured
+#: in docs/miner.md ("Transient"): with 2 s the 15 % case's DELs were up to 23 % high.
+STUDY_T_DROP = {2: 14.0}
+#: default cases per sweep task: small, so that an interrupted study loses little and
+#: two workers share ~30 tasks; with the compiled model code (miner.compiled) a batch
+#: of 24 costs ~0.45 s per case and 20 s record on one core (benchmarks/bench_miner.py)
+DEFAULT_BATCH = 24
 
 
 def study_cases(study: int, n_cases: int | None = None) -> list[dict]:
@@ -76,9 +87,13 @@ def case_params(case: dict, model_path: str | None = None):
     return par, layout
 
 
-def run_cases(cases: list[dict], model_path: str | None = None, t_end: float | None = None) -> list[dict]:
-    """Sweep function (batched): simulate the cases together, one record each."""
-    from .modal import linearise, undamped
+def run_cases(cases: list[dict], model_path: str | None = None, t_end: float | None = None,
+              t_drop: float | None = None) -> list[dict]:
+    """Sweep function (batched): simulate the cases together, one record each.
+
+    ``t_end`` and ``t_drop`` [s] default to the model file's (20 s and 2 s); every
+    record carries the values used (``t_end_s``, ``t_drop_s``)."""
+    from .modal import linearise, state_space_modes
     prepared = []
     for c in cases:
         par, layout = case_params(c, model_path)
@@ -88,17 +103,22 @@ def run_cases(cases: list[dict], model_path: str | None = None, t_end: float | N
         groups.setdefault(pr.layout.name, []).append(i)
     records = [None] * len(cases)
     for idx in groups.values():
-        res = simulate([prepared[i] for i in idx], t_end=t_end, record_q=False)
+        res = simulate([prepared[i] for i in idx], t_end=t_end, t_drop=t_drop, record_q=False)
         tm = res.timing
         for j, i in enumerate(idx):
             c = cases[i]
             rec = dict(c)
+            par = prepared[i].par
+            rec["t_end_s"] = float(par.t_end if t_end is None else t_end)
+            rec["t_drop_s"] = float(par.t_drop if t_drop is None else t_drop)
             rec.update(dels(res.loads[j], res.t, CHANNELS))
             for k, ch in enumerate(CHANNELS):
                 rec[f"mean_{ch}"] = float(res.loads[j, :, k].mean())
-            w2, _ = undamped(linearise(prepared[i].par))
-            for k, f in enumerate(np.sqrt(w2) / (2 * math.pi), 1):
-                rec[f"mode{k}_hz"] = float(f)
+            ss = state_space_modes(linearise(prepared[i].par))
+            for k in range(len(ss.undamped_hz)):
+                rec[f"mode{k + 1}_hz"] = float(ss.undamped_hz[k])
+                rec[f"mode{k + 1}_damped_hz"] = float(ss.damped_hz[k])
+                rec[f"mode{k + 1}_zeta"] = float(ss.zeta[k])
             rec["batch_size"] = len(idx)
             rec["batch_s"] = tm.total
             records[i] = rec
@@ -107,7 +127,8 @@ def run_cases(cases: list[dict], model_path: str | None = None, t_end: float | N
 
 @dataclass(frozen=True)
 class StudyResult:
-    """Records and artefacts of one study."""
+    """Records and artefacts of one study (``load_average``: the machine's 1, 5 and 15
+    minute load averages at the start, then at the end)."""
 
     study: int
     records: list
@@ -120,6 +141,7 @@ class StudyResult:
     skipped: int
     extremes: dict
     effects: dict
+    load_average: tuple = ()
 
 
 def main_effects(records: list, study: int) -> dict:
@@ -143,40 +165,59 @@ def main_effects(records: list, study: int) -> dict:
     return out
 
 
-def run_histories(cases, model_path=None, t_end=None):
+def run_histories(cases, model_path=None, t_end=None, t_drop=None):
     """Re-simulate a few cases (same study) together, keeping their load histories:
     (list of MinerParams, SimulationResult)."""
     pp = [case_params(c, model_path) for c in cases]
-    res = simulate([prepare(par, layout) for par, layout in pp], t_end=t_end, record_q=False)
+    res = simulate([prepare(par, layout) for par, layout in pp], t_end=t_end, t_drop=t_drop,
+                   record_q=False)
     return [par for par, _ in pp], res
 
 
 def run_study(study: int, *, n_cases: int | None = None, out_dir: str | Path = "miner_study",
               scheduler=None, workers: int | None = None, batch: int | None = None,
               progress: bool = True, model_path: str | None = None, report: bool = True,
-              t_end: float | None = None) -> StudyResult:
+              t_end: float | None = None, t_drop: float | None = None) -> StudyResult:
     """Run study ``study`` through :func:`mstmm.sweep.run_sweep` and write its table
-    (``study{N}.csv``), plots (PNG) and HTML report into ``out_dir``."""
+    (``study{N}.csv``), plots (PNG) and HTML report into ``out_dir``.
+
+    ``t_drop`` [s] defaults to the study's (:data:`STUDY_T_DROP`, else the model
+    file's 2 s), ``t_end`` to ``t_drop`` plus the model file's kept record (18 s).
+    ``batch`` defaults to :data:`DEFAULT_BATCH`.  A table written with other ``t_end``
+    or ``t_drop`` is refused rather than mixed (use another ``out_dir``).
+    """
     import os
     import resource
-    from mstmm.sweep import run_sweep
+    from mstmm.sweep import read_table, run_sweep
     t0 = time.perf_counter()
     def cpu():
         own = resource.getrusage(resource.RUSAGE_SELF)
         kids = resource.getrusage(resource.RUSAGE_CHILDREN)
         return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
     c0 = cpu()
+    load0 = os.getloadavg()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     cases = study_cases(study, n_cases)
+    base = _base(model_path)
+    if t_drop is None:
+        t_drop = STUDY_T_DROP.get(study, base.t_drop)
+    if t_end is None:
+        t_end = t_drop + (base.t_end - base.t_drop)
+    if not 0 <= t_drop < t_end:
+        raise ValueError(f"study {study}: need 0 <= t_drop < t_end, got t_drop {t_drop} s, "
+                         f"t_end {t_end} s (study 2 drops {STUDY_T_DROP[2]} s by default)")
+    table = out / f"study{study}.csv"
+    for r in read_table(table):
+        if (r.get("t_end_s"), r.get("t_drop_s")) != (float(t_end), float(t_drop)):
+            raise ValueError(f"{table}: case {r.get('case')} was computed with t_end "
+                             f"{r.get('t_end_s')} s, t_drop {r.get('t_drop_s')} s, not "
+                             f"{t_end} s, {t_drop} s; use another output directory")
     nw = min(workers or 2, os.cpu_count() or 1)   # default: the 2 cores of the target machine
     if batch is None:
-        # one batch per worker: the generated code's cost per call is mostly numpy's
-        # per-operation overhead, so bigger batches are cheaper per case (see
-        # benchmarks/bench_miner.py); capped for memory (~110 MB of histories each)
-        batch = max(1, min(400, math.ceil(len(cases) / nw)))
-    func = functools.partial(run_cases, model_path=model_path, t_end=t_end)
-    res = run_sweep(func, cases, out / f"study{study}.csv", workers=nw, scheduler=scheduler,
+        batch = DEFAULT_BATCH
+    func = functools.partial(run_cases, model_path=model_path, t_end=t_end, t_drop=t_drop)
+    res = run_sweep(func, cases, table, workers=nw, scheduler=scheduler,
                     batch=batch, progress=progress, desc=f"miner study {study}")
     recs = res.records
     eff = main_effects(recs, study)
@@ -187,6 +228,8 @@ def run_study(study: int, *, n_cases: int | None = None, out_dir: str | Path = "
     if report:
         from .report import study_report
         figs, rep_path = study_report(study, recs, eff, extremes, out, model_path=model_path,
-                                      elapsed_s=time.perf_counter() - t0, sweep=res, t_end=t_end)
+                                      elapsed_s=time.perf_counter() - t0, sweep=res, t_end=t_end,
+                                      t_drop=t_drop)
     return StudyResult(study, recs, res.table, rep_path, figs, time.perf_counter() - t0,
-                       cpu() - c0, len(res.computed), len(res.skipped), extremes, eff)
+                       cpu() - c0, len(res.computed), len(res.skipped), extremes, eff,
+                       tuple(round(x, 2) for x in (load0 + os.getloadavg())))

@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pytest
 from scipy.integrate import solve_ivp
 
 from miner.model import P_NAMES, Q_NAMES, generated_model
@@ -87,3 +88,56 @@ def test_energy_test_detects_damping(par):
          for y in (y0, y1)]
     E_min = g.potential(prepare(par, preload=False).q_op[None], z7, p[None], z7)[0]
     assert (E[0] - E[1]) > 1e-4 * (E[0] - E_min)
+
+
+def test_mass_matrix_against_the_hand_assembly(par):
+    """The sympy mass matrix at an arbitrary configuration (every coordinate away from
+    zero) equals miner.assembly's, written by hand from rigid-body Jacobians: two
+    independent derivations of the kinetic energy.  Rounding only: 1e-12 of the largest
+    entry."""
+    from miner.assembly import mass_matrix
+    g = generated_model()
+    p = prepare(par, preload=False).p
+    q = np.array([0.013, 0.21, 0.47, -0.008, 0.09, 0.05, 1.3])
+    z = np.zeros((1, 7))
+    M = g.mass_matrix(q[None], z, p[None], z)[0]
+    Mh = mass_matrix(par.values, q)
+    np.testing.assert_allclose(M, Mh, rtol=0, atol=1e-12 * np.abs(Mh).max())
+
+
+def test_compiled_code_equals_the_numpy_code(par):
+    """The C functions (miner.compiled) and the numpy functions are printed from the
+    same cse'd expressions: at random states, parameters and loads they agree to
+    rounding (1e-13 of the largest output).  Skipped where no C compiler exists."""
+    import pytest
+    g = generated_model()
+    if g.backend != "c":
+        pytest.skip("no C compiler: the numpy code is in use")
+    rng = np.random.default_rng(3)
+    B = 5
+    p = prepare(par).p
+    q = prepare(par).q_op + 0.05 * rng.standard_normal((B, 7))
+    u = rng.standard_normal((B, 7))
+    P = p * (1 + 0.05 * rng.standard_normal((B, len(p))))
+    L = 1e5 * rng.standard_normal((B, 7))
+    for name in ("kinematics", "dynamics6"):
+        a = getattr(g, name)(q, u, P, L)
+        b = getattr(g, "numpy_" + name)(q, u, P, L)
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-13 * np.abs(b).max(), err_msg=name)
+
+
+def test_dampings_stay_those_of_the_reference_when_a_stiffness_changes(par):
+    """Studies 1, 3, 4 vary a stiffness alone: the dampings stay at the reference
+    machine's values (10 % of critical with the file's stiffnesses); study 2 scales those
+    same values."""
+    from miner.assembly import reference_dampings
+    from miner.params import STIFFNESSES, q_operating
+    ref = reference_dampings(par.values, q_operating(par), par.damping_ratio)
+    stiff = par.with_values(**{k: 1.1 * par.values[k] for k in STIFFNESSES})
+    assert stiff.damping() == par.damping() == pytest.approx(ref, rel=1e-15)
+    p_ref, p_stiff = prepare(par).p, prepare(stiff).p
+    for c in ("c1", "c2", "ce", "ctw", "c4p", "cthp"):
+        assert p_stiff[IDX[c]] == p_ref[IDX[c]]
+    half = par.with_damping_scale(c2=0.15)
+    assert half.damping()["c2"] == pytest.approx(0.15 * ref["c2"], rel=1e-15)
+    assert half.damping()["c1"] == ref["c1"]

@@ -56,6 +56,37 @@ def test_small_study_through_the_sweep_runner_with_resume(tmp_path):
                      report=False)
     assert res2.computed == 2 and res2.skipped == 4
     assert [r["case"] for r in res2.records] == [1, 2, 3, 4, 5, 6]
+    assert all(r["t_end_s"] == 2.2 and r["t_drop_s"] == 2.0 for r in res2.records)
+    # a table computed with other settings is refused, not mixed
+    with pytest.raises(ValueError, match="t_end 2.2 s"):
+        run_study(1, n_cases=6, out_dir=tmp_path, workers=1, progress=False, t_end=2.5)
+
+
+def test_study2_drops_a_longer_transient_by_default(tmp_path):
+    """Study 2 drops 14 s (its dampings fall to 15 %): a shorter run is refused with the
+    reason; the default is 14 s dropped plus the file's 18 s kept."""
+    from miner.studies import STUDY_T_DROP
+    assert STUDY_T_DROP[2] == 14.0
+    with pytest.raises(ValueError, match="t_drop 14.0 s"):
+        run_study(2, n_cases=1, out_dir=tmp_path, workers=1, progress=False, t_end=5.0)
+
+
+def test_study2_records_the_damped_modes():
+    """Study 2 changes only dampings: the undamped frequencies of its cases are equal,
+    the damped frequencies and damping ratios (state space, eq. 8-10) are not.  With
+    every damping at 15 % instead of 35 % of the reference, each ratio falls to about
+    15/35 of its value (to first order in the damping zeta_j = v_j^T C v_j / (2 omega_j)
+    scales with C; measured deviation <= 0.7 %, modes 5 and 6, 3 % apart, coupled by the
+    non-proportional damping: bound 2 %) and each damped frequency rises towards the
+    undamped one."""
+    from miner.studies import run_cases
+    cases = study_cases(2)
+    lo, hi = run_cases([cases[0], cases[-1]], t_end=0.3, t_drop=0.1)   # 35 %, 15 %
+    assert lo["f_c1"] == 0.35 and hi["f_c1"] == 0.15
+    for k in range(1, 7):
+        assert lo[f"mode{k}_hz"] == pytest.approx(hi[f"mode{k}_hz"], rel=1e-12)
+        assert lo[f"mode{k}_damped_hz"] < hi[f"mode{k}_damped_hz"] < hi[f"mode{k}_hz"]
+        assert hi[f"mode{k}_zeta"] / lo[f"mode{k}_zeta"] == pytest.approx(15 / 35, rel=0.02)
 
 
 def test_study_cases_numbering():
