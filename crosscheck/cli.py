@@ -56,6 +56,9 @@ def _cmd(args):
         out = write_report(checks, args.report, opts)
         log.warning("report: %s", out)
         print(f"report: {out}", file=sys.stderr)
+    if args.miner:
+        from crosscheck.miner_case import miner_check     # after the UFCMT's HTML report
+        checks.append(miner_check())
     doc = json_cases(checks)
     if args.json:
         print(json_document(doc))
@@ -89,6 +92,8 @@ def register(subparsers):
                         "(default 4 8 16 32 64 128; verdicts at the last)")
     p.add_argument("--no-time", action="store_true", help="skip the time responses")
     p.add_argument("--no-reductions", action="store_true", help="skip the reductions")
+    p.add_argument("--miner", action="store_true",
+                   help="also the mobile miner's three-way modal check (crosscheck/miner_case.py)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.set_defaults(func=_cmd)
