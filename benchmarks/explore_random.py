@@ -7,7 +7,9 @@ only at the ground occur), and one in ten free-floating.  Each is solved for all
 modes (band up to 1.1 x the highest) and compared with ``eigh`` on the global M/K.
 
 Printed: how many were solved / refused / wrong, the worst relative frequency error,
-the time per system (median, 95 %, max) and the evaluations per mode.
+the time per system (median, 95 %, max), the evaluations per mode, and the five slowest
+systems timed again (minimum of 3 runs of ``natural_frequencies``, its own oracle
+inside, as in the run).
 
 Run: ``python benchmarks/explore_random.py [N] [SEED]`` (default 500, 2026).
 """
@@ -32,6 +34,7 @@ def main(n_systems=500, seed=2026):
           f"{n_systems} systems, seed {seed}")
     times, evals, errs, paths, parts = [], [], [], {}, []
     refused, wrong = [], []
+    cases = []
     for k in range(n_systems):
         n = int(rng.integers(3, 31))
         loops = int(rng.integers(0, 4))
@@ -53,6 +56,7 @@ def main(n_systems=500, seed=2026):
         parts.append(len(s.topology.roots))
         paths[r.path] = paths.get(r.path, 0) + 1
         times.append(dt)
+        cases.append((dt, s_seed, n, loops, grounded, f.size))
         if f.size != o.size or not r.verified:
             wrong.append((s_seed, n, loops, f"{f.size} modes, M/K {o.size}", r.notes[-1:]))
             continue
@@ -74,6 +78,20 @@ def main(n_systems=500, seed=2026):
           f"max {max(evals):.2f}")
     for x in refused + wrong:
         print("  ", x)
+    # a slow system on a shared machine may be the machine: time the slowest again
+    print("slowest systems, timed again (minimum of 3 runs):")
+    for dt, s_seed, n, loops, grounded, nm in sorted(cases, reverse=True)[:5]:
+        s = random_system(s_seed, n, n_loops=loops, grounded=grounded)
+        fmax = 1.1 * GlobalModel(s).frequencies_hz().max()
+        best = np.inf
+        for _ in range(3):
+            t = time.perf_counter()
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                natural_frequencies(s, fmax)
+            best = min(best, time.perf_counter() - t)
+        print(f"  seed {s_seed}: {n} bodies, {loops} loops, grounded={grounded}, {nm} modes: "
+              f"{dt:.3f} s in the run, {best:.3f} s again")
 
 
 if __name__ == "__main__":
