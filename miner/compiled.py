@@ -109,6 +109,29 @@ class CFunction:
         return out
 
 
+    def bound(self, q, u, p, loads):
+        """A no-argument callable evaluating the function on these very arrays (filled
+        in place by the caller between calls) into one output array it returns each
+        time: the per-call cost is then the ctypes call alone."""
+        arrays = (q, u, p, loads)
+        B = q.shape[0]
+        for a in arrays:
+            if not (isinstance(a, np.ndarray) and a.dtype == np.float64 and a.ndim == 2
+                    and a.flags.c_contiguous and a.shape[0] == B):
+                raise ValueError(f"{self.name}.bound: needs C-contiguous float64 arrays "
+                                 f"with {B} rows")
+        out = np.empty((B, self.n_out))
+        args = (B,) + tuple(a.ctypes.data for a in arrays) + (out.ctypes.data,)
+        f = self._f
+
+        def call():
+            f(*args)
+            return out
+
+        call.arrays = arrays + (out,)          # keeps the buffers alive with the callable
+        return call
+
+
 def load(src: str, directory: Path) -> dict | None:
     """Compile ``src`` (cached in ``directory``) and return ``{name: CFunction}``, or
     None when no compiler is available or ``MINER_BACKEND=numpy``."""

@@ -209,6 +209,11 @@ class CutterModel:
         self.rn = np.einsum("ni,ni->n", rC, nC)
         self.rxn = np.cross(rC, nC)
         self.rxt = np.cross(rC, tC)
+        # one product each: [dc, Q] @ G gives the tip displacements along the normals,
+        # [F, Fr] @ H the force and moment in C (negative: they act on the wheel)
+        self.G = np.vstack([nC.T, self.W])                                    # (12, n)
+        self.H = -np.block([[nC, self.rxn], [tC, self.rxt]])                 # (2n, 6)
+        self._phi_cache = (None, None)
         self.centre_op = np.asarray(centre_op, float)
         self.dcm_T_op = np.asarray(dcm_T_op, float)
         if self.dcm_T_op.ndim == 3 and np.ptp(self.dcm_T_op, axis=0).max() == 0:
@@ -227,35 +232,54 @@ class CutterModel:
         inside = np.abs(psiT) < self.half_arc
         return np.where(inside, self.p0 * np.cos(psiT), 0.0), inside
 
-    def __call__(self, phi, centre, dcm_C) -> WheelLoads:
-        """Loads for wheel angles ``phi`` (B,), centres (B, 3) and wheel DCMs (B, 3, 3)."""
-        phi = np.asarray(phi, float)
-        shared = phi.ndim == 1 and self.dcm_T_op.ndim == 2 and np.ptp(phi) == 0
-        ph = phi[:1] if shared else phi           # one wheel angle for the whole batch
+    def _at_angle(self, ph):
+        """Nominal penetrations, contact mask and operating DCM of C at angles ``ph``
+        (the last shared angle is cached: RK4's two mid-step stages share it)."""
+        key = ph.tobytes() if ph.size == 1 else None
+        if key is not None and self._phi_cache[0] == key:
+            return self._phi_cache[1]
         pnom, inside = self.nominal_penetration(ph)
         c, s = np.cos(ph), np.sin(ph)
         # operating-configuration DCM of C: T_op @ Ry(phi) (appendix: C = T rot(phi, T.y))
         Ry = np.zeros(ph.shape + (3, 3))
         Ry[..., 0, 0] = c; Ry[..., 0, 2] = s; Ry[..., 1, 1] = 1
         Ry[..., 2, 0] = -s; Ry[..., 2, 2] = c
-        C_op = np.matmul(self.dcm_T_op, Ry)
+        out = (pnom - self.rn, inside, np.matmul(self.dcm_T_op, Ry))
+        if key is not None:
+            self._phi_cache = (key, out)
+        return out
+
+    def __call__(self, phi, centre, dcm_C) -> WheelLoads:
+        """Loads for wheel angles ``phi`` (B,), centres (B, 3) and wheel DCMs (B, 3, 3)."""
+        phi = np.asarray(phi, float)
+        shared = phi.ndim == 1 and self.dcm_T_op.ndim == 2 and np.ptp(phi) == 0
+        ph = phi[:1] if shared else phi           # one wheel angle for the whole batch
+        p0, inside, C_op = self._at_angle(ph)
         # tip displacement projected on the nominal normal:
         #   (x - x_op).n_op + r^T (C^T C_op) n - r.n
+        B = len(centre)
+        X = np.empty((B, 12))
         if shared:
             C_op = C_op[0]
-            Q = np.matmul(np.swapaxes(dcm_C, -1, -2), C_op).reshape(-1, 9)
-            dc = (centre - self.centre_op) @ C_op
+            X[:, 3:] = np.matmul(np.swapaxes(dcm_C, -1, -2), C_op).reshape(-1, 9)
+            X[:, :3] = (centre - self.centre_op) @ C_op
         else:
-            Q = np.matmul(np.swapaxes(dcm_C, -1, -2), C_op).reshape(-1, 9)
-            dc = np.einsum("bji,bj->bi", C_op, centre - self.centre_op)
-        pen = pnom + dc @ self.nC.T + Q @ self.W - self.rn
-        pen = np.where(inside, np.clip(pen, 0.0, self.Rc), 0.0)
+            X[:, 3:] = np.matmul(np.swapaxes(dcm_C, -1, -2), C_op).reshape(-1, 9)
+            X[:, :3] = np.einsum("bji,bj->bi", C_op, centre - self.centre_op)
+        pen = X @ self.G
+        pen += p0
+        np.clip(pen, 0.0, self.Rc, out=pen)
+        pen *= inside
         cos_a = (self.Rc - pen) / self.Rc
         alpha = np.arccos(cos_a)                                   # eq. (1)
-        F = self.kF * np.cbrt(alpha) ** 2                          # eq. (2), normal force
-        Fr = F * np.sqrt((1 - cos_a) / (1 + cos_a))                # tan(alpha/2) F, eq. (3)
-        fC = -(F @ self.nC) - (Fr @ self.tC)
-        mC = -(F @ self.rxn) - (Fr @ self.rxt)
-        force = np.einsum("bij,bj->bi", dcm_C, fC)
-        moment = np.einsum("bij,bj->bi", dcm_C, mC)
-        return WheelLoads(force, moment, pen)
+        n = pen.shape[1]
+        FF = np.empty((B, 2 * n))
+        F = FF[:, :n]
+        np.cbrt(alpha, out=F)
+        F *= F
+        F *= self.kF                                               # eq. (2), normal force
+        # tan(alpha/2) F, eq. (3)
+        np.multiply(F, np.sqrt((1 - cos_a) / (1 + cos_a)), out=FF[:, n:])
+        fm = FF @ self.H                                           # (B, 6): f_C, m_C
+        loads = np.matmul(dcm_C, fm.reshape(B, 2, 3).transpose(0, 2, 1))     # (B, 3, 2)
+        return WheelLoads(loads[:, :, 0], loads[:, :, 1], pen)

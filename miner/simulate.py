@@ -180,18 +180,30 @@ def simulate(cases: list[Prepared], *, t_end: float | None = None, t_drop: float
     loads7 = np.zeros((B, 7), order=order)
     ik = [_IDX[n] for n in ("k2", "c2", "theta0", "ke", "ce", "e0")]
 
+    # one state buffer (q, u), filled in place by every call; the compiled functions are
+    # bound to these buffers once
+    q = np.empty((B, 7), order=order); u = np.empty((B, 7), order=order)
+    if g.backend == "c":
+        kin_f = g.kinematics.bound(q, u, P, loads7)
+        dyn_f = g.dynamics6.bound(q, u, P, loads7)
+    else:
+        def kin_f():
+            return g.kinematics(q, u, P, loads7)
+
+        def dyn_f():
+            return g.dynamics6(q, u, P, loads7)
+
     def rhs(t, y):
         c0 = time.perf_counter()
-        q = np.empty((B, 7), order=order); u = np.empty((B, 7), order=order)
         q[:, :6] = y[:, :6]; q[:, 6] = omega * t
         u[:, :6] = y[:, 6:]; u[:, 6] = omega
-        kin = g.kinematics(q, u, P, loads7)
+        kin = kin_f()
         centre, dcm = kin[:, :3], kin[:, 3:].reshape(B, 3, 3)
         c1 = time.perf_counter()
         wl = cm(q[:, 6], centre, dcm)
         c2 = time.perf_counter()
         loads7[:, :3] = wl.force; loads7[:, 3:6] = wl.moment
-        dyn = g.dynamics6(q, u, P, loads7)
+        dyn = dyn_f()
         c3 = time.perf_counter()
         acc = np.linalg.solve(dyn[:, :36].reshape(B, 6, 6), dyn[:, 36:, None])[..., 0]
         c4 = time.perf_counter()
