@@ -118,6 +118,15 @@ CASES = {
         "issue 10 target (0.5 %) once the mesh has converged: the linear geometrically "
         "exact beam converges as h^2 (the table shows it); rigid bodies and hinges are "
         "exact in both engines, where the difference is round-off (< 1e-6)"),
+    "mesh_convergence": Case(
+        "mesh_convergence", "exudyn",
+        "exudyn's own Richardson estimate of its remaining frequency error at the finest "
+        "mesh, max over the modes <= f_max of |f_N - f_M| / (((N/M)^2 - 1) f_N), M the "
+        "previous mesh [-] (0 without beams)",
+        0.0025, "the 0.5 % frequency target applies once the mesh has converged (issue "
+        "10); the estimate is independent of MSTMM and may use at most half of that "
+        "budget; a single mesh or a change in the number of modes cannot show "
+        "convergence (nan: fails)"),
     "mode_count": Case(
         "mode_count", "exudyn",
         "|number of modes <= f_max (exudyn, finest mesh) - number (MSTMM)|",
@@ -171,12 +180,19 @@ def modal_verdicts(model: str, study) -> list:
     rel = np.abs(ex.frequencies_hz[:n] / ref.frequencies_hz[:n] - 1.0) if n else np.zeros(0)
     ab = np.abs(ex.frequencies_hz[:n] - ref.frequencies_hz[:n]) if n else np.zeros(0)
     mesh = study.meshes[-1]
-    settings = {"beam_elements": mesh, **{k: v for k, v in ex.settings.items()
-                                          if k != "solver"}}
+    settings = {"beam_elements": mesh, "meshes": list(study.meshes),
+                **{k: v for k, v in ex.settings.items() if k != "solver"}}
     out = [verdict(CASES["frequencies"], model, rel.max() if n else 0.0,
                    max_abs_error=ab.max() if n else 0.0, max_rel_error=rel.max() if n else 0.0,
                    details={"mstmm_hz": ref.frequencies_hz.tolist(),
                             "exudyn_hz": ex.frequencies_hz.tolist(), **settings})]
+    rich = study.richardson()
+    out.append(verdict(CASES["mesh_convergence"], model, rich[-1],
+                       max_abs_error=float("nan"), max_rel_error=rich[-1],
+                       details={"meshes": list(study.meshes),
+                                "richardson": [None if not np.isfinite(x) else float(x)
+                                               for x in rich],
+                                "adaptive": study.adaptive}))
     dn = abs(len(ex) - len(ref))
     out.append(verdict(CASES["mode_count"], model, dn, max_abs_error=dn,
                        max_rel_error=dn / max(len(ref), 1),

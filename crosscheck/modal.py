@@ -19,10 +19,21 @@ from mstmm.elements import Beam, RigidBody
 from crosscheck.exudyn_model import ExudynSettings, build_exudyn_model
 
 __all__ = ["ModeSet", "sample_points", "mstmm_modes", "exudyn_modes", "mac_matrix",
-           "paired_mac", "ConvergenceStudy", "convergence_study"]
+           "paired_mac", "ConvergenceStudy", "convergence_study", "MESH_SEQUENCE",
+           "MESH_CONVERGED", "MIN_MESHES"]
 
 #: beam sample points per beam for the MAC (including both ends)
 BEAM_SAMPLES = 9
+
+#: beam meshes (elements per beam) tried, in order, by the default (adaptive) mesh study
+MESH_SEQUENCE = (4, 8, 16, 32, 64, 128)
+#: a mesh N counts as converged when the Richardson estimate of exudyn's remaining
+#: discretisation error, |f_N - f_(N/2)| / ((N / (N/2))^2 - 1) / f_N for the linear beam
+#: element's h^2 convergence, is at most this on every mode in the band: half the
+#: 0.5 % frequency tolerance, so that the mesh uses at most half of the budget
+MESH_CONVERGED = 0.0025
+#: the adaptive study runs at least this many meshes (the table then shows the rate)
+MIN_MESHES = 3
 
 
 @dataclass(frozen=True)
@@ -40,6 +51,10 @@ class ModeSet:
         Wall time of the analysis (model generation, eigen solve, shapes).
     settings : dict
         Engine settings (mesh, solver).
+    higher_hz : ndarray, shape (k,)  [Hz]
+        Frequencies above the band up to ``fmax_higher_hz`` of :func:`exudyn_modes`
+        (no shapes; the time responses use them to predict the effect of exudyn's
+        discretisation on the modes the FMU keeps up to 2 kHz).
     """
 
     engine: str
@@ -47,8 +62,10 @@ class ModeSet:
     shapes: np.ndarray
     elapsed_s: float
     settings: dict = field(default_factory=dict)
+    higher_hz: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def __post_init__(self):
+        object.__setattr__(self, "higher_hz", np.asarray(self.higher_hz, dtype=float))
         f = np.asarray(self.frequencies_hz, dtype=float)
         S = np.asarray(self.shapes, dtype=float)
         if S.ndim != 2 or S.shape[1] != f.size:
@@ -104,11 +121,13 @@ def mstmm_modes(system, fmax_hz: float, modal=None) -> ModeSet:
                    {"solver": "mstmm.eigen.natural_frequencies (transfer matrix method, "
                               "seeded search, verified count)",
                     "verified": bool(res.verified), "rigid_body_modes": res.rigid_body_modes,
+                    "fmax_hz": float(fmax_hz),
                     "search_s": float(res.elapsed_s)})
 
 
 def exudyn_modes(system, fmax_hz: float, settings: Optional[ExudynSettings] = None,
-                 rigid_body_modes: Optional[int] = None) -> ModeSet:
+                 rigid_body_modes: Optional[int] = None,
+                 fmax_higher_hz: Optional[float] = None) -> ModeSet:
     """exudyn natural frequencies and shapes (``mbs.ComputeODE2Eigenvalues``).
 
     The system is undamped (``damping="none"``); constraints (the rigid directions of
@@ -133,6 +152,7 @@ def exudyn_modes(system, fmax_hz: float, settings: Optional[ExudynSettings] = No
     ev, vec = ev[order][rigid_body_modes:], vec[:, order][:, rigid_body_modes:]
     f = np.sqrt(np.abs(ev)) / (2 * np.pi)
     keep = f <= fmax_hz
+    higher = f[(f > fmax_hz) & (f <= fmax_higher_hz)] if fmax_higher_hz else np.zeros(0)
     f, vec = f[keep], vec[:, keep]
     L = system.length_scale
     rows = []
@@ -147,7 +167,8 @@ def exudyn_modes(system, fmax_hz: float, settings: Optional[ExudynSettings] = No
                     "shear_factor": settings.shear_factor,
                     "rotary_factor": settings.rotary_factor,
                     "n_ode2": model.n_ode2, "n_constraints": model.n_ae,
-                    "build_s": model.build_s})
+                    "build_s": model.build_s, "fmax_hz": float(fmax_hz),
+                    "fmax_higher_hz": float(fmax_higher_hz or fmax_hz)}, higher)
 
 
 def mac_matrix(A: np.ndarray, B: np.ndarray) -> np.ndarray:
@@ -197,11 +218,15 @@ class ConvergenceStudy:
         Beam elements per beam (one entry ``(0,)`` for a model without beams).
     mstmm : ModeSet
     exudyn : tuple of ModeSet, one per mesh
+    adaptive : bool
+        The meshes were chosen by the convergence rule (:data:`MESH_SEQUENCE`, stop at
+        the first converged mesh after :data:`MIN_MESHES`), not given.
     """
 
     mstmm: ModeSet
     meshes: tuple
     exudyn: tuple
+    adaptive: bool = False
 
     def rel_errors(self) -> np.ndarray:
         """Relative frequency errors, shape (n_meshes, n_mstmm_modes); nan where exudyn
@@ -213,24 +238,74 @@ class ConvergenceStudy:
             out[k, :m] = ex.frequencies_hz[:m] / self.mstmm.frequencies_hz[:m] - 1.0
         return out
 
+    def richardson(self) -> np.ndarray:
+        """exudyn's own estimate of its remaining discretisation error at each mesh,
+        shape (n_meshes,): max over the band of ``|f_N - f_M| / (((N/M)^2 - 1) f_N)``
+        with ``M`` the previous mesh (the h^2 convergence of the linear beam element;
+        independent of MSTMM).  nan for the first mesh and where the two meshes have
+        a different number of modes in the band (not converged); 0 without beams."""
+        out = np.full(len(self.meshes), np.nan)
+        if self.meshes == (0,):
+            return np.zeros(1)
+        for k in range(1, len(self.meshes)):
+            a, b = self.exudyn[k - 1], self.exudyn[k]
+            if len(a) != len(b) or len(b) == 0:
+                continue
+            r = (self.meshes[k] / self.meshes[k - 1]) ** 2 - 1.0
+            out[k] = float(np.max(np.abs(b.frequencies_hz - a.frequencies_hz)
+                                  / b.frequencies_hz) / r)
+        return out
+
+    @property
+    def converged(self) -> bool:
+        """The finest mesh meets :data:`MESH_CONVERGED` (always, without beams)."""
+        e = self.richardson()[-1]
+        return bool(np.isfinite(e) and e <= MESH_CONVERGED)
+
     @property
     def finest(self) -> ModeSet:
         return self.exudyn[-1]
 
+    def at_mesh(self, n: int) -> Optional[ModeSet]:
+        """The exudyn run at ``n`` elements per beam (None if not run)."""
+        return self.exudyn[self.meshes.index(n)] if n in self.meshes else None
 
-def convergence_study(system, fmax_hz: float, meshes: Sequence[int] = (4, 8, 16, 32, 64, 128),
+
+def convergence_study(system, fmax_hz: float, meshes: Optional[Sequence[int]] = None,
                       settings: Optional[ExudynSettings] = None, modal=None,
-                      progress=None) -> ConvergenceStudy:
-    """MSTMM modes and exudyn modes at each beam mesh in ``meshes`` (one run without beams)."""
+                      progress=None, fmax_higher_hz: Optional[float] = 2000.0
+                      ) -> ConvergenceStudy:
+    """MSTMM modes and exudyn modes at each beam mesh (one run without beams).
+
+    Parameters
+    ----------
+    meshes : sequence of int, optional
+        Elements per beam, all of which are run.  Default (None): adaptive, the meshes of
+        :data:`MESH_SEQUENCE` in turn until one is converged by exudyn's own Richardson
+        estimate (:meth:`ConvergenceStudy.richardson` <= :data:`MESH_CONVERGED`), after
+        at least :data:`MIN_MESHES`; the last of the sequence if none is.
+    fmax_higher_hz : float, optional  [Hz]
+        Also keep exudyn's frequencies above the band up to this (``ModeSet.higher_hz``).
+    """
     import dataclasses
     settings = settings or ExudynSettings()
     ref = mstmm_modes(system, fmax_hz, modal)
     has_beams = any(isinstance(b, Beam) for b in system.bodies)
-    meshes = tuple(int(m) for m in meshes) if has_beams else (0,)
-    runs = []
+    adaptive = meshes is None and has_beams
+    if not has_beams:
+        meshes = (0,)
+    elif meshes is None:
+        meshes = MESH_SEQUENCE
+    meshes = tuple(int(m) for m in meshes)
+    runs, done = [], []
     for n in meshes:
         s = dataclasses.replace(settings, beam_elements=max(n, 1))
-        runs.append(exudyn_modes(system, fmax_hz, s, ref.settings["rigid_body_modes"]))
+        runs.append(exudyn_modes(system, fmax_hz, s, ref.settings["rigid_body_modes"],
+                                 fmax_higher_hz))
+        done.append(n)
         if progress is not None:
             progress()
-    return ConvergenceStudy(ref, meshes, tuple(runs))
+        if adaptive and len(done) >= MIN_MESHES and \
+                ConvergenceStudy(ref, tuple(done), tuple(runs)).converged:
+            break
+    return ConvergenceStudy(ref, tuple(done), tuple(runs), adaptive)

@@ -1,12 +1,12 @@
-"""exudyn against MSTMM on every example model and the UFCMT: frequencies, mode count, MAC.
+"""exudyn against MSTMM on every example model and the UFCMT: frequencies, mesh
+convergence, mode count, MAC.
 
 These run the same cases as ``ufcmt crosscheck`` (``crosscheck.compare.CASES``, with
-their tolerances and reasons there).  Reduced: the mesh study runs two meshes, 16 and 128
-elements per beam for the examples (the verdicts use the finest, as the CLI; the
-intermediate meshes are for the convergence table only) and 4 and 16 for the UFCMT,
-whose flexible head has so many beams that exudyn's dense eigen solution at 128
-elements per beam (4740 coordinates) takes 400 s on this machine; its short beams are
-converged at 4 (the mesh table of ``ufcmt crosscheck``: 0.07 % at 4, 0.03 % at 16).
+their tolerances and reasons there) at the CLI's default settings: not reduced.  The
+default mesh study is adaptive (4, 8, 16, ... elements per beam until exudyn's own
+Richardson estimate says the mesh has converged): the example beams run to 128
+(< 1 s each), the UFCMT's short beams stop at 16 (708 coordinates, about a second; the
+128-element mesh the old fixed list ended with took 50-400 s).
 Nothing here hard-codes a UFCMT frequency: the model is being reworked.
 """
 
@@ -20,7 +20,8 @@ from mstmm.modelfile import default_model_path, examples_dir, list_examples, loa
 
 from crosscheck.compare import CASES, modal_verdicts
 from crosscheck.exudyn_model import ExudynSettings, build_exudyn_model
-from crosscheck.modal import convergence_study, exudyn_modes, mstmm_modes, paired_mac
+from crosscheck.modal import MESH_CONVERGED, MIN_MESHES, convergence_study, exudyn_modes, \
+    mstmm_modes, paired_mac
 
 FMAX_HZ = 1200.0
 MODELS = [*list_examples(), default_model_path()]
@@ -29,14 +30,42 @@ MODELS = [*list_examples(), default_model_path()]
 @pytest.mark.parametrize("path", MODELS, ids=lambda p: p.stem)
 def test_cases_pass_on_every_model(path):
     system = load_model(path)
-    meshes = (4, 16) if path == default_model_path() else (16, 128)
-    study = convergence_study(system, FMAX_HZ, meshes=meshes)
+    study = convergence_study(system, FMAX_HZ)
     verdicts = modal_verdicts(path.stem, study)
-    assert {v.case for v in verdicts} == {"frequencies", "mode_count", "mac"}
+    assert {v.case for v in verdicts} == {"frequencies", "mesh_convergence", "mode_count",
+                                          "mac"}
     for v in verdicts:
         assert v.engine == "exudyn" and "exudyn" in v.name
         assert v.passed, (v.name, v.value, v.tolerance, v.details)
     assert len(study.mstmm) > 0
+
+
+def test_adaptive_mesh_study_stops_at_the_first_converged_mesh():
+    """The cantilever's 64-element mesh is not converged by the rule (its estimate is
+    above half the tolerance), 128 is; the estimate is a fair one: the true error at
+    128 elements against MSTMM's exact beam is within a factor 2 of it."""
+    system = load_model(examples_dir() / "cantilever_beam.toml")
+    st = convergence_study(system, FMAX_HZ)
+    rich = st.richardson()
+    assert st.adaptive and len(st.meshes) >= MIN_MESHES
+    assert rich[-1] <= MESH_CONVERGED < rich[-2]
+    true = np.nanmax(np.abs(st.rel_errors()[-1]))
+    assert 0.5 * rich[-1] < true < 2 * rich[-1]
+
+
+def test_an_unconverged_mesh_fails():
+    """Coarse meshes: the convergence case must fail, and so does the frequency case
+    (the beam at 32 elements is 2.3 % off); a change in the number of modes in the band
+    (4 -> 8 elements) or a single mesh cannot show convergence either."""
+    system = load_model(examples_dir() / "cantilever_beam.toml")
+    v = {x.case: x for x in modal_verdicts("coarse", convergence_study(system, FMAX_HZ,
+                                                                        meshes=(16, 32)))}
+    assert not v["mesh_convergence"].passed and v["mesh_convergence"].value > 0.01
+    assert not v["frequencies"].passed
+    for meshes in ((4, 8), (128,)):
+        w = {x.case: x for x in modal_verdicts("x", convergence_study(system, FMAX_HZ,
+                                                                     meshes=meshes))}
+        assert not w["mesh_convergence"].passed, meshes
 
 
 def test_closed_form_chain_in_exudyn_alone():
