@@ -35,7 +35,7 @@ def _cmd(args):
 
     from crosscheck.run import Options, check_model, steps_for
 
-    opts = Options(fmax_hz=args.fmax, meshes=tuple(args.meshes),
+    opts = Options(fmax_hz=args.fmax, meshes=tuple(args.meshes) if args.meshes else None,
                    time_responses=not args.no_time, reductions=not args.no_reductions)
     paths = _paths(args)
     checks = []
@@ -46,9 +46,10 @@ def _cmd(args):
         contextlib.nullcontext()
     with quiet_stdout, tqdm(total=len(paths) * steps_for(opts), desc="crosscheck",
                             file=sys.stderr, unit="step", disable=args.quiet) as bar:
-        def progress(label):
+        def progress(label, advance=True):
             bar.set_postfix_str(label)
-            bar.update(1)
+            if advance:
+                bar.update(1)
         for p in paths:
             checks.append(check_model(p, opts, progress))
     if args.report:
@@ -65,9 +66,11 @@ def _cmd(args):
     else:
         for c in checks:
             for v in c.verdicts:
+                from crosscheck.compare import CASES
                 mark = "PASS" if v.passed else "FAIL"
+                sense = CASES[v.case].sense if v.case in CASES else "max"
                 print(f"{mark}  {v.name:58s} {v.value:.4g} "
-                      f"({'<=' if v.case != 'mac' else '>='} {v.tolerance:g})")
+                      f"({'<=' if sense == 'max' else '>='} {v.tolerance:g})")
             for n in c.notes:
                 print(f"      note: {n}")
         print(f"{sum(v.passed for c in checks for v in c.verdicts)} of "
@@ -87,9 +90,11 @@ def register(subparsers):
     p.add_argument("--report", metavar="DIR", help="write DIR/crosscheck.html")
     p.add_argument("--fmax", type=float, default=1200.0,
                    help="band of the modal comparison [Hz] (default 1200)")
-    p.add_argument("--meshes", type=int, nargs="+", default=[4, 8, 16, 32, 64, 128],
-                   help="beam elements per beam of the exudyn mesh study "
-                        "(default 4 8 16 32 64 128; verdicts at the last)")
+    p.add_argument("--meshes", type=int, nargs="+", default=None,
+                   help="beam elements per beam of the exudyn mesh study, all run, "
+                        "verdicts at the last (default: 4 8 16 ... 128 until exudyn's "
+                        "own Richardson estimate says the mesh has converged, at least "
+                        "3 meshes)")
     p.add_argument("--no-time", action="store_true", help="skip the time responses")
     p.add_argument("--no-reductions", action="store_true", help="skip the reductions")
     p.add_argument("--miner", action="store_true",

@@ -188,7 +188,7 @@ class ExudynModel:
         solver.FinalizeSolver(self.mbs, sim)
         return K
 
-    def add_rayleigh_damping(self, beta: float) -> None:
+    def add_rayleigh_damping(self, beta: float, base_acceleration=None) -> None:
         """Stiffness-proportional damping ``D = beta K`` of the whole structure, with
         ``K`` exudyn's own stiffness matrix, as one ``ObjectGenericODE2`` over every
         node (the model must be assembled; it is assembled again).
@@ -197,6 +197,18 @@ class ExudynModel:
         ignores ``BeamSection.dampingMatrix`` (the complex eigenvalues of a damped
         cantilever have zero real parts; measured, docs/crosscheck.md), so a beam's
         damping has to be added at system level.
+
+        Parameters
+        ----------
+        beta : float  [s]
+        base_acceleration : (direction, signal), optional
+            Ground acceleration ``a_g(t) d`` in relative coordinates (the ground held
+            still): every mass carries ``-m a_g(t) d``, a rigid body at its centre of
+            mass (its node), a beam its consistent nodal shares of a uniform body force
+            on linear elements (half an element's mass at each of its nodes).  Applied
+            as the object's force vector, one Python call per residual evaluation
+            instead of one load user function per body and beam node.
+            ``direction`` shape (3,) [-]; ``signal(t)`` [m/s^2].
         """
         import exudyn.itemInterface as eii
         K = self.stiffness_matrix()
@@ -207,8 +219,27 @@ class ExudynModel:
         idx = np.concatenate([self.node_dofs(nd) for nd in nodes])
         D = beta * K[np.ix_(idx, idx)]
         Z = np.zeros_like(D)
+        kw = {}
+        if base_acceleration is not None:
+            d, signal = base_acceleration
+            d = np.asarray(d, float)
+            mass = {}
+            for eid, nd in self.body_nodes.items():
+                mass[nd] = mass.get(nd, 0.0) + float(self.system.element(eid).mass)
+            for bid, ns in self.beam_nodes.items():
+                b = self.system.element(bid)
+                for k, (_, nd) in enumerate(ns):
+                    share = (0.5 if k in (0, len(ns) - 1) else 1.0) * b.mass / (len(ns) - 1)
+                    mass[nd] = mass.get(nd, 0.0) + share
+            P = np.zeros(idx.size)
+            for j, nd in enumerate(nodes):
+                P[6 * j:6 * j + 3] = -mass.get(nd, 0.0) * d     # node = centre of mass
+
+            def force(mbs, t, itemNumber, q, q_t):
+                return signal(t) * P
+            kw["forceUserFunction"] = force
         self.mbs.AddObject(eii.ObjectGenericODE2(nodeNumbers=nodes, massMatrix=Z,
-                                                 stiffnessMatrix=Z, dampingMatrix=D))
+                                                 stiffnessMatrix=Z, dampingMatrix=D, **kw))
         self.mbs.Assemble()
 
     def named_point_rows(self, name: str) -> np.ndarray:

@@ -19,6 +19,29 @@ exudyn's load user functions evaluate it at any time, python-control's
 hold an input over a step (MSTMM's exact zero-order-hold recursion and the FMU under
 FMPy, which sets no input derivatives) are given the input's mean over the step,
 ``(u_k + u_{k+1}) / 2``, so that all four see the same signal to second order.
+
+Step size and exudyn beam mesh are chosen from a stated accuracy argument, before
+exudyn runs (:func:`choose_settings`): exudyn differs from MSTMM in the time domain by
+(i) its frequencies (the beam mesh and the model-level differences, known per mode from
+its eigen solution) and (ii) the generalised-alpha integrator's period error and
+numerical damping (known per mode in closed form, :func:`generalized_alpha_mode`).
+Running MSTMM's modal model once with the modes exudyn's discretisation gives and
+comparing it with the unperturbed run predicts the exudyn-MSTMM difference of each
+part; a third part is the hold (the step-mean hold of the FMU and MSTMM against the
+exact linear input of python-control and exudyn).  Their sum bounds the difference to
+first order; the (mesh, step) pair run is the cheapest (exudyn coordinates times
+steps) whose sum is at most ``prediction_budget``.  The prediction leaves out the
+change of the mode shapes with the mesh; the measured difference is reported beside it.
+
+References
+----------
+.. [1] M. Arnold, O. Bruls, "Convergence of the generalized-alpha scheme for
+       constrained mechanical systems", Multibody Syst. Dyn. 18 (2007) 185-202,
+       eq. (8)-(10) (the scheme exudyn implements; equilibrium at t_(n+1)).
+.. [2] J. Chung, G. M. Hulbert, "A time integration algorithm for structural dynamics
+       with improved numerical dissipation: the generalized-alpha method", J. Appl.
+       Mech. 60 (1993) 371-375, eq. (25), (17), (20) (alpha_m, alpha_f from the spectral
+       radius at infinity, gamma, beta).
 """
 
 from __future__ import annotations
@@ -35,7 +58,8 @@ import numpy as np
 from mstmm.elements import Hinge
 
 __all__ = ["TimeOptions", "LoadCase", "FourWay", "four_way", "time_verdicts",
-           "choose_channels", "rayleigh_system", "ENGINES"]
+           "choose_channels", "rayleigh_system", "ENGINES", "generalized_alpha_mode",
+           "choose_settings", "Prediction"]
 
 ENGINES = ("exudyn", "fmu", "mstmm", "control")
 
@@ -47,9 +71,11 @@ class TimeOptions:
     Parameters
     ----------
     duration : float  [s]
-    dt : float  [s]
+    dt : float, optional  [s]
         Step of every engine (exudyn's generalised-alpha step, the FMU's communication
-        step, the sample interval of MSTMM and python-control).
+        step, the sample interval of MSTMM and python-control).  Default: the largest
+        of ``dt_candidates`` in the cheapest (mesh, step) pair that meets
+        ``prediction_budget`` (module docstring).
     rpm : float  [1/min]
         Spindle speed: one cutting pulse per revolution (fly cutting, one tool).
     pulse_width : float  [s]
@@ -63,13 +89,20 @@ class TimeOptions:
     fmax_modes_hz : float  [Hz]
         Modes kept by the FMU, MSTMM and python-control (the FMU's build cut-off).
     beam_elements : int, optional
-        Beam mesh of the exudyn model.  Default: the coarsest of ``meshes`` whose
-        frequency errors against MSTMM (exudyn's eigen solution) keep the phase that
-        each lightly damped mode accumulates while it rings, ``2 pi f delta`` times
-        ``min(duration, 1 / (zeta omega))``, below ``phase_tolerance`` [rad]: a beam
-        mesh that is good to 0.5 % in frequency is not good enough for a 0.5 s record
-        of a mode with 0.1 % damping (the 1 m cantilever's 100 Hz mode at 32 elements
-        per beam is 0.23 % off and drifts by 0.7 rad).
+        Beam mesh of the exudyn model.  Default: the coarsest mesh of the modal study
+        (or of ``meshes``) whose predicted exudyn-MSTMM difference meets
+        ``prediction_budget`` (module docstring).
+    meshes : tuple of int
+        Meshes tried when no modal study is given.
+    dt_candidates : tuple of float  [s]
+        Steps tried, largest first.
+    prediction_budget : float
+        Largest predicted difference of exudyn against the others, the sum of its
+        frequency part (mesh), integrator part (step) and hold part (step-mean hold
+        against the exact linear input): 1 %, half of the 2 % tolerance; the other half
+        is for what the prediction leaves out (the change of the mode shapes with the
+        mesh, the Newton solution).  Of all (mesh, step) pairs that meet it, the one
+        with the fewest exudyn coordinate-steps is run.
     spectral_radius : float
         Generalised-alpha spectral radius at infinity (numerical damping of the
         discretisation's highest modes).
@@ -78,12 +111,19 @@ class TimeOptions:
         of the record are left out).
     zeta : float, optional
         Modal damping ratio at the reference frequency (default: the model's, or 0.02).
+    newton : bool
+        ``False`` (default): exudyn solves each step once with the Jacobian of the
+        reference configuration (``newton.active = False``, modified Newton's
+        Jacobian): the motion is micrometres, the equations are linear to far below
+        the tolerance (the converged Newton solution differs by < 2e-6 of the peak on
+        the cantilever beam and the UFCMT, measured), and it halves the cost of a step.
+        ``True``: Newton iterations to ``newton_tolerance``.
     newton_tolerance : float  [m, rad]
         exudyn Newton tolerance on the coordinate increment (residualMode 1).
     """
 
     duration: float = 0.5
-    dt: float = 2e-5
+    dt: Optional[float] = None
     rpm: float = 280.0
     pulse_width: float = 3e-3
     force_amplitude: float = 100.0
@@ -93,22 +133,31 @@ class TimeOptions:
     fmax_modes_hz: float = 2000.0
     beam_elements: Optional[int] = None
     meshes: tuple = (4, 8, 16, 32, 64, 128)
-    phase_tolerance: float = 0.1
+    dt_candidates: tuple = (1e-4, 5e-5, 2e-5, 1e-5)
+    prediction_budget: float = 0.01
     spectral_radius: float = 0.9
     transient: Optional[float] = None
     zeta: Optional[float] = None
+    newton: bool = False
     newton_tolerance: float = 1e-13
 
     def __post_init__(self):
-        for name in ("duration", "dt", "rpm", "pulse_width", "fmax_modes_hz"):
+        for name in ("duration", "rpm", "pulse_width", "fmax_modes_hz",
+                     "prediction_budget"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        if self.dt * 100 > self.duration:
-            raise ValueError(f"dt {self.dt} s is too long for duration {self.duration} s")
+        steps = (self.dt,) if self.dt is not None else tuple(self.dt_candidates)
+        if not steps or not all(d is not None and d > 0 for d in steps):
+            raise ValueError(f"dt and dt_candidates must be > 0, got {self.dt}, "
+                             f"{self.dt_candidates}")
+        object.__setattr__(self, "dt_candidates", tuple(sorted(map(float, self.dt_candidates),
+                                                               reverse=True)))
+        if max(steps) * 100 > self.duration:
+            raise ValueError(f"dt {max(steps)} s is too long for duration {self.duration} s")
         if not 0 <= self.spectral_radius <= 1:
             raise ValueError(f"spectral_radius must be in [0, 1], got {self.spectral_radius}")
         lo, hi = self.ground_band
-        if not 0 < lo < hi < 0.5 / self.dt:
+        if not 0 < lo < hi < 0.5 / max(steps):
             raise ValueError(f"ground_band must satisfy 0 < lo < hi < Nyquist, got "
                              f"{self.ground_band}")
 
@@ -143,6 +192,8 @@ class FourWay:
     settings: dict = field(default_factory=dict)
     options: Optional[TimeOptions] = None
     skipped: str = ""
+    prediction: Optional[object] = None
+    notes: list = field(default_factory=list)
 
     def nrms(self, case: str, a: str, b: str) -> float:
         """RMS of ``y_a - y_b`` over the window, over the larger RMS of the two."""
@@ -159,16 +210,23 @@ class FourWay:
 # ---------------------------------------------------------------------- channels, model
 def choose_channels(system):
     """(force input, base input, output) names: ``Fz``, ``ag_z``, ``tip_rel_z`` where the
-    model has them, else its first force, first base acceleration and first relative
-    (else absolute) displacement output.  None where the model has no such channel."""
+    model has them, else its first force, first base acceleration and a relative (else
+    absolute) displacement output, the first one along the force's direction if there
+    is one (the direct response, not a cross-coupling).  None where the model has no
+    such channel."""
     def pick(items, pref, ok):
         names = [i.name for i in items if ok(i)]
         return pref if pref in names else (names[0] if names else None)
     f = pick(system.inputs, "Fz", lambda i: i.kind == "force")
     g = pick(system.inputs, "ag_z", lambda i: i.kind == "base_acceleration")
     outs = [o for o in system.outputs if o.quantity == "displacement"]
-    rel = [o for o in outs if o.relative_to]
-    o = pick(rel or outs, "tip_rel_z", lambda o: True)
+    cands = [o for o in outs if o.relative_to] or outs
+    if f is not None:
+        d = np.asarray(system.input(f).direction, float)
+        along = [o for o in cands if abs(abs(float(np.asarray(o.direction, float) @ d)) - 1)
+                 < 1e-9]
+        cands = along or cands
+    o = pick(cands, "tip_rel_z", lambda o: True)
     return f, g, o
 
 
@@ -180,7 +238,14 @@ def rayleigh_system(system, beta: float):
     return system.replace(elements=els, modal_damping=0.0, stiffness_proportional=beta)
 
 
+#: sample rate at which the ground record is generated [Hz]: the same record at any step
+#: (linearly interpolated onto the step grid; its band ends at 500 Hz, 200 samples per
+#: period of its highest frequency)
+RECORD_RATE_HZ = 1e5
+
+
 def signals(options: TimeOptions, force_input, base_input) -> list:
+    """The load cases on the step grid of ``options.dt`` (from 0 to ``duration``)."""
     from scipy.signal import butter, sosfilt
     t = np.arange(int(round(options.duration / options.dt)) + 1) * options.dt
     cases = []
@@ -194,15 +259,36 @@ def signals(options: TimeOptions, force_input, base_input) -> list:
         cases.append(LoadCase("cutting force", force_input, t, u))
     if base_input:
         rng = np.random.default_rng(options.seed)
-        sos = butter(4, options.ground_band, btype="bandpass", fs=1.0 / options.dt,
+        tr = np.arange(int(np.ceil(options.duration * RECORD_RATE_HZ)) + 1) / RECORD_RATE_HZ
+        sos = butter(4, options.ground_band, btype="bandpass", fs=RECORD_RATE_HZ,
                      output="sos")
-        u = sosfilt(sos, rng.standard_normal(t.size))
+        ur = sosfilt(sos, rng.standard_normal(tr.size))
+        u = np.interp(t, tr, ur)
         u *= options.ground_rms / np.sqrt(np.mean(u ** 2))
         cases.append(LoadCase("ground acceleration", base_input, t, u))
     return cases
 
 
 # ---------------------------------------------------------------------- the engines
+def _interpolant(t_grid, u_grid):
+    """The piecewise-linear input on the uniform step grid as a fast scalar function
+    of time (exudyn calls it at every residual evaluation)."""
+    u = [float(x) for x in u_grid] + [float(u_grid[-1])]
+    h = float(t_grid[1] - t_grid[0])
+    last = len(u_grid) - 1
+
+    def value(t):
+        s = t / h
+        k = int(s)
+        if k >= last:
+            return u[last]
+        if k < 0:
+            return u[0]
+        w = s - k
+        return u[k] + w * (u[k + 1] - u[k])
+    return value
+
+
 def run_exudyn(system, case: LoadCase, output, options: TimeOptions, beta: float):
     """exudyn generalised-alpha from rest; returns the output on ``case.time`` [m]."""
     import exudyn as exu
@@ -216,43 +302,22 @@ def run_exudyn(system, case: LoadCase, output, options: TimeOptions, beta: float
         assemble=False)
     mbs = model.mbs
     inp = system.input(case.input)
-    t_grid, u_grid = case.time, case.u
-
-    def value(t):
-        return float(np.interp(t, t_grid, u_grid))
-
+    t_grid = case.time
+    value = _interpolant(t_grid, case.u)
+    d = np.array(inp.direction, float)
+    base = None
     if inp.kind == "force":
         p = system.point(inp.point)
         body = system.element(p.body)
         m = mbs.AddMarker(eii.MarkerBodyPosition(bodyNumber=model.body_items[p.body],
                                                  localPosition=list(p.at - body.cm)))
-        d = np.array(inp.direction, float)
         mbs.AddLoad(eii.LoadForceVector(
             markerNumber=m, loadVector=list(d),
             loadVectorUserFunction=lambda mbs_, t, load: list(value(t) * d)))
     else:
-        # relative coordinates: every mass carries -m a_g d (the ground held still)
-        d = np.array(inp.direction, float)
-        for eid, obj in model.body_items.items():
-            if system.element(eid).mass == 0:
-                continue
-            m = mbs.AddMarker(eii.MarkerBodyMass(bodyNumber=obj))
-            mbs.AddLoad(eii.LoadMassProportional(
-                markerNumber=m, loadVector=list(-d),
-                loadVectorUserFunction=lambda mbs_, t, load: list(-value(t) * d)))
-        for bid, nodes in model.beam_nodes.items():
-            b = system.element(bid)
-            # consistent load of a uniform body force on linear elements: the
-            # element mass split half to each node
-            for k, (s, node) in enumerate(nodes):
-                share = (0.5 if k in (0, len(nodes) - 1) else 1.0) * b.mass / (len(nodes) - 1)
-                if share == 0:
-                    continue
-                mk = mbs.AddMarker(eii.MarkerNodePosition(nodeNumber=node))
-                mbs.AddLoad(eii.LoadForceVector(
-                    markerNumber=mk, loadVector=list(-share * d),
-                    loadVectorUserFunction=lambda mbs_, t, load, share=share:
-                        list(-share * value(t) * d)))
+        # relative coordinates: every mass carries -m a_g d (the ground held still),
+        # as one force vector of the system-level object (one Python call per residual)
+        base = (d, value)
 
     out = system.output(output)
     sensors = []
@@ -279,7 +344,7 @@ def run_exudyn(system, case: LoadCase, output, options: TimeOptions, beta: float
                 sensors.append((s, sign * wk))
     mbs.Assemble()
     model.n_ode2 = mbs.systemData.ODE2Size()
-    model.add_rayleigh_damping(beta)
+    model.add_rayleigh_damping(beta, base_acceleration=base)
     sim = exu.SimulationSettings()
     ti = sim.timeIntegration
     ti.numberOfSteps = len(t_grid) - 1
@@ -290,6 +355,7 @@ def run_exudyn(system, case: LoadCase, output, options: TimeOptions, beta: float
     ti.generalizedAlpha.computeInitialAccelerations = False
     ti.verboseMode = int(__import__("os").environ.get("CC_VERBOSE", "0"))
     ti.newton.useModifiedNewton = True
+    ti.newton.active = bool(options.newton)
     # the motion is tiny (um) and the stiffnesses large (up to 3e11 N/m): the residual's
     # round-off exceeds any absolute force tolerance, so Newton converges on the
     # coordinate increment instead (exudyn residualMode 1, both tolerances equal)
@@ -350,8 +416,199 @@ def run_fmu(fmu_path, case: LoadCase, output, options, inputs):
     return np.interp(case.time, res["time"], res[output]), elapsed
 
 
+# ---------------------------------------------------------------------- settings
+def generalized_alpha_mode(omega, zeta, dt: float, spectral_radius: float):
+    """The mode that exudyn's generalised-alpha integrator actually integrates.
+
+    Applied to one mode ``q'' + 2 zeta omega q' + omega^2 q = f`` with step ``dt``, the
+    scheme of ref. [1] (``alpha_m = (2 rho - 1) / (rho + 1)``, ``alpha_f = rho / (rho +
+    1)``, ``gamma = 1/2 + alpha_f - alpha_m``, ``beta = (gamma + 1/2)^2 / 4``, ref. [2])
+    is a linear recursion of ``(q, q', a)``; its principal root ``lambda`` (complex,
+    nearest to 1) is the step's exact propagator of the continuous mode
+    ``s = ln(lambda) / dt``.
+
+    Parameters
+    ----------
+    omega : ndarray, shape (n,)  [rad/s]
+    zeta : ndarray, shape (n,)  [-]
+    dt : float  [s]
+    spectral_radius : float
+        ``rho_inf`` in [0, 1].
+
+    Returns
+    -------
+    omega_eff : ndarray, shape (n,)  [rad/s]
+        ``|s|``: lower than ``omega`` (period elongation, about ``(omega dt)^2 / 12``).
+    zeta_eff : ndarray, shape (n,)  [-]
+        ``-Re(s) / |s|``: the physical damping plus the numerical dissipation.
+    """
+    rho = float(spectral_radius)
+    am = (2 * rho - 1) / (rho + 1)
+    af = rho / (rho + 1)
+    g = 0.5 + af - am
+    b = 0.25 * (g + 0.5) ** 2
+    h = float(dt)
+    w_out, z_out = [], []
+    for w, z in zip(np.atleast_1d(omega), np.atleast_1d(zeta)):
+        w2, c = w * w, 2 * z * w
+        # q1 and v1 as rows over (q, v, a, a1)
+        Q = np.array([1.0, h, h * h * (0.5 - b), h * h * b])
+        V = np.array([0.0, 1.0, h * (1 - g), h * g])
+        qdd1 = -w2 * Q - c * V                      # equilibrium at t_(n+1)
+        qdd0 = np.array([-w2, -c, 0.0, 0.0])
+        # (1 - am) a1 + am a = (1 - af) qdd1 + af qdd0, solved for a1
+        E = np.array([0.0, 0.0, am, 1 - am]) - (1 - af) * qdd1 - af * qdd0
+        a1 = -E[:3] / E[3]
+        T = np.vstack([Q[:3] + Q[3] * a1, V[:3] + V[3] * a1, a1])
+        lam = np.linalg.eigvals(T)
+        osc = lam[lam.imag > 0]
+        if osc.size == 0:                          # overdamped in the discretisation
+            w_out.append(0.0)
+            z_out.append(1.0)
+            continue
+        sh = np.log(osc[np.argmin(np.abs(osc - 1))]) / h
+        w_out.append(abs(sh))
+        z_out.append(-sh.real / abs(sh))
+    return np.array(w_out), np.array(z_out)
+
+
+def _with_modes(ss, omega, zeta):
+    """The modal state space with other modal frequencies and damping ratios (the
+    participation factors, the static residual and the outputs kept)."""
+    m = ss.omega.size
+    A = ss.A.copy()
+    A[m:2 * m, :m] = -np.diag(omega ** 2)
+    A[m:2 * m, m:2 * m] = -np.diag(2 * zeta * omega)
+    return dataclasses.replace(ss, A=A, omega=np.asarray(omega), zeta=np.asarray(zeta))
+
+
+def _nrms(ya, yb, t, start):
+    w = t >= start
+    den = max(np.sqrt(np.mean(ya[w] ** 2)), np.sqrt(np.mean(yb[w] ** 2)))
+    return float(np.sqrt(np.mean((ya[w] - yb[w]) ** 2)) / den) if den > 0 else 0.0
+
+
+@dataclass
+class Prediction:
+    """The predicted differences behind the chosen step and mesh.
+
+    ``step[dt][case] = (integrator part, hold part)``; ``mesh[(n, dt)][case]`` the
+    frequency part of mesh ``n`` at step ``dt`` (normalised RMS differences, [-]);
+    ``cost[(n, dt)]`` exudyn coordinates times steps."""
+
+    step: dict = field(default_factory=dict)
+    mesh: dict = field(default_factory=dict)
+    cost: dict = field(default_factory=dict)
+    dt: float = float("nan")
+    beam_elements: int = 0
+    note: str = ""
+
+    def parts(self, case: str, n=None, dt=None) -> tuple:
+        """(frequency, integrator, hold) parts at ``(n, dt)`` (default: the chosen)."""
+        n = self.beam_elements if n is None else n
+        dt = self.dt if dt is None else dt
+        ga, hold = self.step[dt][case]
+        return self.mesh[(n, dt)][case], ga, hold
+
+    def total(self, case: str, n=None, dt=None) -> float:
+        """Predicted difference of exudyn against the others: the sum of the parts."""
+        return float(sum(self.parts(case, n, dt)))
+
+
+def _mesh_hz(ex) -> np.ndarray:
+    return np.concatenate([ex.frequencies_hz, ex.higher_hz])
+
+
+def choose_settings(system, ss, f_in, g_in, output, options: TimeOptions, runs: dict
+                    ) -> Prediction:
+    """Step and exudyn beam mesh from the predicted differences (module docstring).
+
+    Parameters
+    ----------
+    ss : ModalStateSpace
+        The damped modal model of the inputs and the output (modes up to
+        ``options.fmax_modes_hz``).
+    runs : dict
+        Beam elements -> exudyn ``ModeSet`` (frequencies in the band and above it up to
+        ``fmax_modes_hz``, ``n_ode2`` in its settings), e.g. those of the modal study;
+        ``{1: ...}`` without beams.
+
+    Returns
+    -------
+    Prediction
+        The pair run is the cheapest whose predicted total meets
+        ``options.prediction_budget`` for every load case; if none does, the finest
+        mesh at the smallest step (and a note).
+    """
+    pred = Prediction()
+    steps = (options.dt,) if options.dt is not None else options.dt_candidates
+    meshes = sorted(runs) if options.beam_elements is None else [int(options.beam_elements)]
+    omega, zeta = ss.omega, ss.zeta
+    f0 = omega / (2 * np.pi)
+    w_ga = {}
+    cases_at, base_at = {}, {}
+
+    def at_step(dt):
+        if dt not in pred.step:
+            opts = dataclasses.replace(options, dt=dt)
+            cases_at[dt] = signals(opts, f_in, g_in)
+            base_at[dt] = {}
+            pred.step[dt] = {}
+            w_ga[dt] = generalized_alpha_mode(omega, zeta, dt, options.spectral_radius)
+            for case in cases_at[dt]:
+                y0, _ = run_mstmm(ss, case, output, opts)
+                base_at[dt][case.name] = y0
+                y_ga, _ = run_mstmm(_with_modes(ss, *w_ga[dt]), case, output, opts)
+                y_foh, _ = run_control(ss, case, output, opts)
+                pred.step[dt][case.name] = (
+                    _nrms(y_ga, y0, case.time, opts.window_start),
+                    _nrms(y0, y_foh, case.time, opts.window_start))
+        return cases_at[dt]
+
+    def mesh_part(n, dt):
+        if (n, dt) not in pred.mesh:
+            opts = dataclasses.replace(options, dt=dt)
+            fx = _mesh_hz(runs[n])
+            k = min(fx.size, f0.size)
+            delta = np.zeros(f0.size)
+            delta[:k] = fx[:k] / f0[:k] - 1.0
+            if k < f0.size:            # modes exudyn does not have below the cut-off
+                delta[k:] = np.max(np.abs(delta[:k])) if k else 0.0
+            sm = _with_modes(ss, omega * (1.0 + delta), zeta)
+            pred.mesh[(n, dt)] = {
+                c.name: _nrms(run_mstmm(sm, c, output, opts)[0], base_at[dt][c.name],
+                              c.time, opts.window_start) for c in at_step(dt)}
+        return pred.mesh[(n, dt)]
+
+    for n in meshes:
+        for dt in steps:
+            pred.cost[(n, dt)] = int(round(options.duration / dt)) * \
+                int(runs[n].settings.get("n_ode2", 1))
+    hopeless = set()
+    pick = None
+    for n, dt in sorted(pred.cost, key=lambda k: (pred.cost[k], -k[1])):
+        if n in hopeless:
+            continue
+        at_step(dt)
+        mp = mesh_part(n, dt)
+        if all(v > options.prediction_budget for v in mp.values()):
+            hopeless.add(n)            # the mesh alone is over the budget at any step
+            continue
+        if all(pred.total(c, n, dt) <= options.prediction_budget for c in mp):
+            pick = (n, dt)
+            break
+    if pick is None:
+        pick = (meshes[-1], steps[-1])
+        at_step(pick[1])
+        mesh_part(*pick)
+        pred.note = (f"no (mesh, step) of {meshes} x {list(steps)} s meets the prediction "
+                     f"budget {options.prediction_budget:g}; the finest and smallest is run")
+    pred.beam_elements, pred.dt = int(pick[0]), float(pick[1])
+    return pred
+
+
 def four_way(system, path=None, options: Optional[TimeOptions] = None,
-             fmu_dir=None) -> FourWay:
+             fmu_dir=None, study=None, progress=None) -> FourWay:
     """The four engines on the cutting-force and ground-acceleration cases.
 
     Parameters
@@ -362,8 +619,18 @@ def four_way(system, path=None, options: Optional[TimeOptions] = None,
     options : TimeOptions, optional
     fmu_dir : path, optional
         Where to write the damped model file and its FMU (default: a temporary folder).
+    study : crosscheck.modal.ConvergenceStudy, optional
+        The modal study of the same model: its exudyn eigen solutions (with the
+        frequencies above the band) are the candidate meshes of the time run; without
+        it they are computed at ``options.meshes``.
+    progress : callable, optional
+        Called with a short label before each step of the work.
     """
     from fmu_src.build import build_fmu
+
+    def status(label):
+        if progress is not None:
+            progress(label)
     from mstmm.eigen import natural_frequencies
     from mstmm.modelfile import dump_model
     from mstmm.response import modal_state_space
@@ -376,7 +643,13 @@ def four_way(system, path=None, options: Optional[TimeOptions] = None,
         res.skipped = "the model has no displacement output or no force/base input"
         return res
     if g_in and not system.output(out).relative_to:
-        g_in = None      # an absolute output under ground motion needs the ground's own
+        # an absolute output under ground motion is dominated by the ground's own
+        # displacement, common to every engine: it would agree whatever the structure
+        # did, so the case is not run (said in the notes)
+        res.notes.append(f"no ground-acceleration case: the output {out} is absolute "
+                         "(the model file has no displacement output relative to the "
+                         "structure)")
+        g_in = None
     if system.topology.boundaries[0].kind != "root_fixed":
         res.skipped = "free-floating model: no static residual, rigid-body drift"
         return res
@@ -387,17 +660,23 @@ def four_way(system, path=None, options: Optional[TimeOptions] = None,
     f_ref = float(np.median(f[f <= 1200.0])) if np.any(f <= 1200.0) else float(f[0])
     beta = 2 * zeta / (2 * np.pi * f_ref)
     damped = rayleigh_system(system, beta)
-    mesh, phase = _choose_mesh(system, modal, beta, options)
-    options = dataclasses.replace(options, beam_elements=mesh)
-    res.options = options
     ins = [i for i in (f_in, g_in) if i]
     t0 = time.perf_counter()
     ss = modal_state_space(damped, ins, [out], fmax_hz=options.fmax_modes_hz)
     t_ss = time.perf_counter() - t0
+    status("choosing step and mesh")
+    t0 = time.perf_counter()
+    runs = _exudyn_runs(system, modal, options, study)
+    pred = choose_settings(system, ss, f_in, g_in, out, options, runs)
+    t_choose = time.perf_counter() - t0
+    options = dataclasses.replace(options, dt=pred.dt, beam_elements=pred.beam_elements)
+    res.options = options
+    res.prediction = pred
     tmp = Path(fmu_dir) if fmu_dir else Path(tempfile.mkdtemp(prefix="crosscheck_fmu_"))
     tmp.mkdir(parents=True, exist_ok=True)
     model_file = dump_model(damped, tmp / f"{name}_rayleigh.toml",
                             header=f"crosscheck: {name} with Rayleigh beta = {beta:.6g} s")
+    status("building the FMU")
     t0 = time.perf_counter()
     built = build_fmu(model_file, tmp / f"{name}_rayleigh.fmu", fmax_hz=options.fmax_modes_hz,
                       crosscheck=False)
@@ -414,11 +693,19 @@ def four_way(system, path=None, options: Optional[TimeOptions] = None,
                     "control_solver": "control.forced_response (exact, linear input)",
                     "fmu_solver": "FMPy simulate_fmu (exact ZOH step, step-mean input)",
                     "state_space_s": t_ss, "fmu_build_s": t_build,
-                    "exudyn_mesh_phase_rad": phase}
+                    "settings_choice_s": t_choose,
+                    "predicted_exudyn_vs_others": {c: pred.total(c) for c in pred.step[
+                        pred.dt]},
+                    "exudyn_newton": "Newton iterations" if options.newton else
+                    "one linear solve per step (Jacobian of the reference)",
+                    "prediction_note": pred.note}
     for case in signals(options, f_in, g_in):
         res.cases.append(case)
         y, el = {}, {}
+        status(f"exudyn {case.name}: {int(round(options.duration / options.dt))} steps "
+               f"of {options.dt:g} s, {options.beam_elements} elements per beam")
         y["exudyn"], el["exudyn"], info = run_exudyn(damped, case, out, options, beta)
+        status(f"FMU, MSTMM, control {case.name}")
         res.settings["exudyn_n_ode2"] = info["n_ode2"]
         y["fmu"], el["fmu"] = run_fmu(built.fmu, case, out, options, all_inputs)
         y["mstmm"], el["mstmm"] = run_mstmm(ss, case, out, options)
@@ -427,30 +714,35 @@ def four_way(system, path=None, options: Optional[TimeOptions] = None,
     return res
 
 
-def _choose_mesh(system, modal, beta, options: TimeOptions):
-    """(beam elements, worst accumulated phase [rad]) for the exudyn time run."""
+def _exudyn_runs(system, modal, options: TimeOptions, study=None) -> dict:
+    """Beam elements -> exudyn ModeSet with frequencies up to ``fmax_modes_hz``: the
+    modal study's runs whose mode count in the band equals MSTMM's, else new ones."""
     from mstmm.elements import Beam
 
     from crosscheck.exudyn_model import ExudynSettings
     from crosscheck.modal import exudyn_modes
+    has_beams = any(isinstance(b, Beam) for b in system.bodies)
+    n_band = len(study.mstmm) if study is not None else \
+        int(np.sum(modal.frequencies_hz <= 1200.0))
+    fmax_band = float(study.mstmm.settings.get("fmax_hz", 1200.0)) if study is not None \
+        else 1200.0
     if options.beam_elements is not None:
-        return int(options.beam_elements), float("nan")
-    if not any(isinstance(b, Beam) for b in system.bodies):
-        return 1, 0.0
-    f = modal.frequencies_hz
-    f = f[f <= 1200.0]
-    w = 2 * np.pi * f
-    ring = np.minimum(options.duration, 1.0 / np.maximum(beta * w / 2 * w, 1e-300))
-    phase = np.inf
-    for n in options.meshes:
-        ex = exudyn_modes(system, 1200.0 * 1.1, ExudynSettings(beam_elements=n),
-                          modal.rigid_body_modes)
-        k = min(len(ex), f.size)
-        delta = np.abs(ex.frequencies_hz[:k] / f[:k] - 1)
-        phase = float(np.max(w[:k] * delta * ring[:k])) if k else 0.0
-        if phase <= options.phase_tolerance:
-            return n, phase
-    return options.meshes[-1], phase
+        wanted = (int(options.beam_elements),)
+    elif not has_beams:
+        wanted = (1,)
+    elif study is not None:
+        wanted = tuple(m for m, ex in zip(study.meshes, study.exudyn) if len(ex) == n_band)
+        wanted = wanted or (study.meshes[-1],)
+    else:
+        wanted = tuple(options.meshes)
+    runs = {}
+    for n in wanted:
+        ex = study.at_mesh(n if has_beams else 0) if study is not None else None
+        if ex is None or ex.settings.get("fmax_higher_hz", 0.0) < options.fmax_modes_hz:
+            ex = exudyn_modes(system, fmax_band, ExudynSettings(beam_elements=n),
+                              modal.rigid_body_modes, options.fmax_modes_hz)
+        runs[n] = ex
+    return runs
 
 
 # ---------------------------------------------------------------------- verdicts

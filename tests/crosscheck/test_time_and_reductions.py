@@ -3,11 +3,12 @@ crosscheck`` (tolerances and reasons in ``crosscheck.compare.CASES``).
 
 Reduced where the full run is slow: on the UFCMT the record is 0.15 s instead of 0.5 s
 (the comparison window then starts at 0.06 s instead of after one revolution) and the
-exudyn beams have 4 elements, fixed, instead of the mesh chosen by the phase criterion
-(the UFCMT's short shafts are converged at 4, see the mesh table); exudyn's
-generalised-alpha run is ~60-110 s per load case at the full settings on this machine.
-The cantilever's time run (128 elements, several minutes) is left to the CLI.  The
-five-mass chain runs at the full settings.
+exudyn beams have 4 elements, fixed, instead of the cheapest mesh of the modal study
+that meets the prediction budget (4 there too, see the report); exudyn's run at the
+full settings takes 25-40 s per load case idle, 2-3 times that under load.  The
+cantilever's exudyn time run (128 elements at 5e-5 s, 10000 steps of a 780-coordinate
+beam: 1.5 min idle) is left to the CLI; its choice of step and mesh is tested here.
+The five-mass chain runs at the full settings, and so do all the reductions.
 """
 
 import numpy as np
@@ -20,9 +21,9 @@ from crosscheck.reductions import ReductionOptions, channel_error, reduction_stu
 from crosscheck.timeresp import ENGINES, TimeOptions, four_way, time_verdicts
 
 
-def _check_time(path, options):
+def _check_time(path, options, study=None):
     system = load_model(path)
-    fw = four_way(system, path, options)
+    fw = four_way(system, path, options, study=study)
     assert not fw.skipped
     verdicts = time_verdicts(path.stem, fw)
     assert len(verdicts) == 6 * len(fw.cases)
@@ -38,8 +39,50 @@ def _check_time(path, options):
 
 
 def test_four_way_chain():
+    """Full settings.  The chain has no beams: exudyn differs from the others only by its
+    integrator (and the hold), which the prediction knows exactly, so the measured
+    difference must be the predicted one (measured within 3 %; 25 % allowed)."""
     fw = _check_time(examples_dir() / "spring_mass_chain.toml", TimeOptions())
     assert {c.name for c in fw.cases} == {"cutting force", "ground acceleration"}
+    for c in fw.cases:
+        measured = max(fw.nrms(c.name, "exudyn", b) for b in ENGINES[1:])
+        assert measured == pytest.approx(fw.prediction.total(c.name), rel=0.25)
+        assert fw.prediction.total(c.name) <= fw.options.prediction_budget
+
+
+def test_step_and_mesh_choice_on_the_cantilever():
+    """The cantilever beam, the case that needs the argument: the pair run meets the
+    budget, every cheaper pair evaluated does not, and the frequency part falls with
+    the mesh as the frequency errors do (h^2: about 4 per halving)."""
+    from crosscheck.modal import convergence_study
+    from crosscheck.timeresp import _exudyn_runs, choose_channels, choose_settings, \
+        rayleigh_system
+    from mstmm.eigen import natural_frequencies
+    from mstmm.response import modal_state_space
+
+    system = load_model(examples_dir() / "cantilever_beam.toml")
+    study = convergence_study(system, 1200.0)
+    opts = TimeOptions()
+    f_in, g_in, out = choose_channels(system)
+    modal = natural_frequencies(system, fmax_hz=opts.fmax_modes_hz)
+    f = modal.frequencies_hz
+    beta = 2 * system.modal_damping / (2 * np.pi * np.median(f[f <= 1200.0]))
+    ss = modal_state_space(rayleigh_system(system, beta), [f_in], [out],
+                           fmax_hz=opts.fmax_modes_hz)
+    pred = choose_settings(system, ss, f_in, g_in, out, opts,
+                           _exudyn_runs(system, modal, opts, study))
+    chosen = (pred.beam_elements, pred.dt)
+    assert not pred.note
+    assert pred.total("cutting force") <= opts.prediction_budget
+    for key in pred.mesh:
+        if pred.cost[key] < pred.cost[chosen]:
+            assert pred.total("cutting force", *key) > opts.prediction_budget, key
+    parts = {n: pred.mesh[(n, dt)]["cutting force"] for n, dt in pred.mesh
+             if dt == max(opts.dt_candidates)}
+    ns = sorted(parts)
+    assert len(ns) >= 3 and ns[-1] == pred.beam_elements
+    for a, b in zip(ns, ns[1:]):
+        assert 3.0 < parts[a] / parts[b] < 5.0, parts
 
 
 def test_four_way_ufcmt_reduced():
@@ -49,7 +92,7 @@ def test_four_way_ufcmt_reduced():
 def test_time_comparison_detects_a_shift():
     """A response delayed by 1 ms must fail the 2 % case (the metric can fail)."""
     from crosscheck.timeresp import FourWay, LoadCase
-    opts = TimeOptions(duration=0.5)
+    opts = TimeOptions(duration=0.5, dt=2e-5)
     t = np.arange(25001) * opts.dt
     y = np.sin(2 * np.pi * 40 * t) * np.exp(-t)
     fw = FourWay("synthetic", output="y", options=opts,
@@ -63,8 +106,8 @@ def test_time_comparison_detects_a_shift():
     assert v["exudyn-fmu"].value == pytest.approx(0.25, rel=0.05)   # 2 pi 40 Hz 1 ms
 
 
-@pytest.mark.parametrize("name", ["branched_tree", "rigid_body_on_springs", "spring_mass_chain",
-                                  "ufcmt"])
+@pytest.mark.parametrize("name", ["branched_tree", "cantilever_beam", "closed_loop",
+                                  "rigid_body_on_springs", "spring_mass_chain", "ufcmt"])
 def test_reductions(name):
     path = default_model_path() if name == "ufcmt" else examples_dir() / f"{name}.toml"
     st = reduction_study(load_model(path), ReductionOptions(), name)
@@ -72,8 +115,15 @@ def test_reductions(name):
     for v in reduction_verdicts(name, st):
         assert v.engine == "control"
         assert v.passed, (v.name, v.value, v.details.get("recommended"))
-    # Hankel singular values sorted, and the recommendation is a real reduction
+    # Hankel singular values sorted, and the recommendation is a real reduction.  Only
+    # those a Gramian product can resolve: sigma = sqrt(eig(P Q)) has an absolute error
+    # of about sqrt(eps) sigma_max (eig(P Q) is accurate to eps sigma_max^2); below that
+    # slycot's values are noise and come out in any order (measured: 3.5e-9 sigma_max
+    # after 1.7e-37 on the closed loop, 5.9e-8 after 1e-93 on the chain, whose channels
+    # neither excite nor see the lateral modes)
     h = st.hsv[np.isfinite(st.hsv)]
+    assert h.size >= st.recommended_balanced
+    h = h[h > np.sqrt(np.finfo(float).eps) * h.max()]
     assert h.size >= st.recommended_balanced
     assert np.all(np.diff(h) <= 1e-12 * h[0])
     assert st.recommended_balanced < st.n_states
