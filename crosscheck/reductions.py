@@ -223,10 +223,16 @@ def reduction_study(system, options: Optional[ReductionOptions] = None,
     # largest values of ill-conditioned models: numpy's sqrt gives nan there)
     finite = st.hsv[np.isfinite(st.hsv)]
     minimal = int(np.sum(finite > 1e-10 * finite.max())) if finite.size else 0
-    orders = list(range(2, min(minimal, st.n_states - 1) + 1, 2))
+    top = min(minimal, st.n_states - 1)
     Hb = {}
     import warnings
-    for r in orders:
+    # every even order until the tolerance is met (the smallest such order is the
+    # recommendation; the error is not monotone in the order, so none is skipped
+    # below it) and two more, then orders growing by a quarter up to the minimal
+    # realisation: the curve of error against order without a balred call per order
+    # where it has flattened out (slycot recomputes the Gramians on every call)
+    r, met, extra = 2, False, 0
+    while r <= top:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             red = ct.balred(scaled, r, method="truncate")
@@ -239,6 +245,15 @@ def reduction_study(system, options: Optional[ReductionOptions] = None,
         Hb[r] = H
         st.balanced[r] = (channel_error(H, st.H_full, disp, kinds, qty),
                           channel_error(H, st.H_direct, disp, kinds, qty))
+        met = met or st.balanced[r][1] <= options.tolerance
+        if met:
+            extra += 1
+        if not met or extra <= 2:
+            r += 2
+        elif r < top:
+            r = min(top, max(r + 2, int(np.ceil(1.25 * r / 2)) * 2))
+        else:
+            break
     st.timings["balred_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     Hm = {}
