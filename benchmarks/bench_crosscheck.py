@@ -26,7 +26,8 @@ def main(argv=None):
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("models", nargs="*", help="model stems (default: all examples + ufcmt)")
-    ap.add_argument("--meshes", type=int, nargs="+", default=[4, 8, 16, 32, 64, 128])
+    ap.add_argument("--meshes", type=int, nargs="+", default=[4, 8, 16, 32, 64, 128],
+                    help="all run (the CLI's default study stops at the converged mesh)")
     ap.add_argument("--time", action="store_true", help="also time the four engines")
     ap.add_argument("--repeat", type=int, default=3, help="best of N (modal part)")
     args = ap.parse_args(argv)
@@ -53,7 +54,7 @@ def main(argv=None):
         if args.time:
             from crosscheck.timeresp import TimeOptions, four_way
             t0 = time.perf_counter()
-            fw = four_way(system, p, TimeOptions())
+            fw = four_way(system, p, TimeOptions(), study=st)
             if fw.skipped:
                 print(f"{'':24s} time responses skipped: {fw.skipped}")
                 continue
@@ -63,7 +64,9 @@ def main(argv=None):
                           f"{100 * fw.nrms(case.name, eng, 'control'):12.4f}   "
                           "nRMS vs control")
             print(f"{'':24s} FMU build {fw.settings['fmu_build_s']:.1f} s, dt "
-                  f"{fw.options.dt:g} s, {fw.settings['n_modes']} modes, total "
+                  f"{fw.options.dt:g} s, exudyn {fw.options.beam_elements} elements per "
+                  f"beam (chosen in {fw.settings['settings_choice_s']:.1f} s), "
+                  f"{fw.settings['n_modes']} modes, total "
                   f"{time.perf_counter() - t0:.1f} s")
     load = os.getloadavg() if hasattr(os, "getloadavg") else None
     print(f"\nmachine: {platform.node()} {platform.machine()} {os.cpu_count()} CPUs, "

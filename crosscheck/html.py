@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_report", "build_report"]
+__all__ = ["write_report", "build_report", "mac_figure"]
 
 
 def _plt():
@@ -32,6 +32,7 @@ def _verdicts(sec, check):
 
 
 def _frequencies(sec, check):
+    from crosscheck.modal import MESH_CONVERGED
     st = check.study
     refs = {m["n"]: m for m in check.system.references.get("modes", [])}
     n = len(st.mstmm)
@@ -52,14 +53,20 @@ def _frequencies(sec, check):
               "(reference: the model file's [[reference_mode]], e.g. the modal test or a "
               "closed form)", digits=6)
     if len(st.meshes) > 1:
+        rich = st.richardson()
         crow = [[m, float(np.nanmax(np.abs(rel[k]))) * 100,
                  float(np.nanmedian(np.abs(rel[k]))) * 100,
+                 None if not np.isfinite(rich[k]) else float(rich[k]) * 100,
                  len(st.exudyn[k]), st.exudyn[k].settings["n_ode2"],
                  st.exudyn[k].elapsed_s] for k, m in enumerate(st.meshes)]
-        sec.table(["beam elements", "max |err| [%]", "median |err| [%]", "modes in band",
+        how = ("adaptive: refined until exudyn's own estimate is <= "
+               f"{100 * MESH_CONVERGED:g} %" if st.adaptive else "meshes as given")
+        sec.table(["beam elements", "max |err| [%]", "median |err| [%]",
+                   "exudyn's own error estimate [%]", "modes in band",
                    "ODE2 coordinates", "exudyn time [s]"], crow,
                   caption=f"{check.model}: convergence of exudyn against MSTMM "
-                          f"(MSTMM {st.mstmm.elapsed_s:.2f} s)")
+                          f"(MSTMM {st.mstmm.elapsed_s:.2f} s; {how}; estimate "
+                          "|f_N - f_M| / (((N/M)^2 - 1) f_N), M the previous mesh)")
         plt = _plt()
         fig, ax = plt.subplots(figsize=(6.5, 3.6))
         for i in range(min(n, 12)):
@@ -77,24 +84,41 @@ def _frequencies(sec, check):
                         "(dashed: the 0.5 % target)")
 
 
-def _mac(sec, check):
+def mac_figure(check):
+    """The MAC matrix of MSTMM's modes against exudyn's at the finest mesh, both axes
+    numbered from 1 (the modes' numbers in the frequency table and in ``ufcmt modes``);
+    None without modes."""
     from crosscheck.modal import mac_matrix
+    from matplotlib.ticker import MaxNLocator
     st = check.study
     M = mac_matrix(st.mstmm.shapes, st.finest.shapes)
     if M.size == 0:
-        return
+        return None
     plt = _plt()
     fig, ax = plt.subplots(figsize=(4.6, 4))
-    im = ax.imshow(M, vmin=0, vmax=1, cmap="viridis", origin="lower")
+    na, nb = M.shape
+    im = ax.imshow(M, vmin=0, vmax=1, cmap="viridis", origin="lower",
+                   extent=(0.5, nb + 0.5, 0.5, na + 0.5))
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("exudyn mode")
     ax.set_ylabel("MSTMM mode")
     ax.set_title(f"{check.model}: MAC")
     fig.colorbar(im, ax=ax)
     fig.tight_layout()
-    sec.figure(fig, f"{check.model}: MAC matrix, MSTMM against exudyn at the finest mesh")
+    return fig
+
+
+def _mac(sec, check):
+    fig = mac_figure(check)
+    if fig is None:
+        return
+    sec.figure(fig, f"{check.model}: MAC matrix, MSTMM against exudyn at the finest mesh "
+                    "(modes numbered from 1)")
 
 
 def _time(sec, check):
+    from crosscheck.timeresp import ENGINES
     fw = check.time
     if fw is None:
         return
@@ -123,6 +147,30 @@ def _time(sec, check):
         el = fw.elapsed[case.name]
         sec.table(["engine", "wall time [s]"], [[k, v] for k, v in el.items()],
                   caption=f"{check.model}: {case.name}, wall time of each engine")
+    pred = getattr(fw, "prediction", None)
+    if pred is not None:
+        prow = []
+        for (n, dt) in sorted(pred.mesh, key=lambda k: pred.cost[k]):
+            for c in pred.mesh[(n, dt)]:
+                fr, ga, hold = pred.parts(c, n, dt)
+                prow.append([n, dt, pred.cost[(n, dt)], c, 100 * fr, 100 * ga, 100 * hold,
+                             100 * (fr + ga + hold),
+                             "run" if (n, dt) == (pred.beam_elements, pred.dt) else ""])
+        sec.table(["exudyn beam elements", "step [s]", "coordinate-steps", "load case",
+                   "frequency part [%]", "integrator part [%]", "hold part [%]",
+                   "predicted total [%]", ""], prow,
+                  caption=f"{check.model}: the step and mesh from predicted differences, "
+                          "cheapest first (MSTMM's modal model run with the modes of "
+                          "exudyn's mesh and of its integrator; budget "
+                          f"{100 * fw.options.prediction_budget:g} %, half the tolerance)" +
+                          (f"; {pred.note}" if pred.note else ""))
+        rows_pm = [[c.name, 100 * pred.total(c.name),
+                    100 * max(fw.nrms(c.name, "exudyn", b) for b in ENGINES[1:])]
+                   for c in fw.cases]
+        sec.table(["load case", "predicted exudyn vs the others [%]",
+                   "measured exudyn vs the others, worst [%]"], rows_pm,
+                  caption=f"{check.model}: prediction against measurement (the "
+                          "prediction leaves out the mode shapes' change with the mesh)")
     sec.table(["load case", "pair", "normalised RMS difference [%]"], rows,
               caption=f"{check.model}: four-way differences after the first revolution "
                       f"(dt = {fw.options.dt:g} s, {fw.settings['n_modes']} modes up to "
@@ -210,9 +258,14 @@ def build_report(checks, options=None):
     rows = [[c.model, sum(v.passed for v in c.verdicts), len(c.verdicts), c.passed,
              c.timings.get("modal_s"), c.timings.get("time_s"), c.timings.get("reduction_s")]
             for c in checks]
+    n_pass = sum(r[1] for r in rows)
+    n_all = sum(r[2] for r in rows)
+    wall = sum(sum(v for v in c.timings.values() if v) for c in checks)
+    rows.append(["all", n_pass, n_all, n_pass == n_all, None, None, None])
     summary.table(["model", "passed", "cases", "all passed", "modal [s]", "time resp. [s]",
-                   "reductions [s]"], rows, caption="verdicts by model (wall times)",
-                  passed=[c.passed for c in checks])
+                   "reductions [s]"], rows,
+                  caption=f"verdicts by model (wall times; {wall:.0f} s of analyses in all)",
+                  passed=[r[3] for r in rows])
     speed = []
     for c in checks:
         st = c.study
@@ -226,9 +279,28 @@ def build_report(checks, options=None):
                    "exudyn eigen [s]", "exudyn ODE2 coordinates"], speed,
                   caption="speed at equal accuracy: the coarsest exudyn mesh within 0.5 % "
                           "of MSTMM on every mode in the band")
+    trows = []
+    for c in checks:
+        fw = c.time
+        if fw is None or fw.skipped:
+            continue
+        el = {e: sum(fw.elapsed[k.name][e] for k in fw.cases) for e in
+              ("exudyn", "fmu", "mstmm", "control")}
+        worst = max(fw.nrms(k.name, a, b) for k in fw.cases for a, b in fw.pairs())
+        trows.append([c.model, fw.options.dt, fw.options.beam_elements,
+                      fw.settings.get("n_modes"), el["exudyn"], el["fmu"], el["mstmm"],
+                      el["control"], 100 * worst])
+    if trows:
+        summary.table(["model", "step [s]", "exudyn elements per beam", "modes (FMU etc.)",
+                       "exudyn [s]", "FMU [s]", "MSTMM [s]", "control [s]",
+                       "worst pair [%]"], trows,
+                      caption="time responses: wall time of each engine over the load "
+                              "cases at the settings that meet the 2 % tolerance")
+    import hashlib
     for c in checks:
         sec = rep.section(f"Model {c.model}")
-        sec.text(f"File {c.path}. {len(c.study.mstmm)} modes up to "
+        digest = hashlib.sha256(Path(c.path).read_bytes()).hexdigest()[:16]
+        sec.text(f"File {c.path} (SHA-256 {digest}...). {len(c.study.mstmm)} modes up to "
                  f"{options.fmax_hz if options else 1200:g} Hz.")
         for n in c.notes:
             sec.text(f"Note: {n}")
@@ -244,6 +316,15 @@ def build_report(checks, options=None):
     rep.setting("fmpy", fmpy.__version__)
     rep.setting("scipy", scipy.__version__)
     rep.setting("numpy", np.__version__)
+    try:
+        import slycot
+        rep.setting("slycot (balred)", getattr(slycot, "__version__", "installed"))
+    except ImportError:                           # pragma: no cover - balred needs it
+        rep.setting("slycot (balred)", "not installed")
+    rep.setting("python", platform.python_version())
+    if hasattr(__import__("os"), "getloadavg"):
+        rep.setting("load average when written (1, 5, 15 min)",
+                    ", ".join(f"{x:.1f}" for x in __import__("os").getloadavg()))
     rep.setting("machine", f"{platform.machine()}, {platform.processor() or ''} "
                            f"{__import__('os').cpu_count()} CPUs")
     rep.setting("exudyn nodes", "NodeRigidBodyRxyz (Lie-group nodes avoided: wrong "
@@ -253,9 +334,19 @@ def build_report(checks, options=None):
                                f"{s.rotary_factor:g}")
     rep.setting("exudyn eigen solver", "ComputeODE2Eigenvalues, dense eigh, SVD null-space "
                                        "projection, numerical Jacobian (relative eps 1e-7)")
+    rep.setting("exudyn time integration", "generalized-alpha (Arnold-Bruls), step and "
+                                           "mesh per model from the predicted differences "
+                                           "(each model's time-response section)")
     if options is not None:
         rep.setting("modal band [Hz]", options.fmax_hz)
-        rep.setting("beam meshes", ", ".join(map(str, options.meshes)))
+        if options.meshes is None:
+            from crosscheck.modal import MESH_CONVERGED, MESH_SEQUENCE, MIN_MESHES
+            rep.setting("beam meshes", f"adaptive: {', '.join(map(str, MESH_SEQUENCE))} "
+                        f"until exudyn's Richardson estimate <= {100 * MESH_CONVERGED:g} % "
+                        f"(at least {MIN_MESHES} meshes); the meshes run are in each "
+                        "model's convergence table")
+        else:
+            rep.setting("beam meshes", ", ".join(map(str, options.meshes)))
     for c in checks:
         if c.time is not None and not c.time.skipped:
             for k, v in c.time.settings.items():

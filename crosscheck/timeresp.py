@@ -114,9 +114,10 @@ class TimeOptions:
     newton : bool
         ``False`` (default): exudyn solves each step once with the Jacobian of the
         reference configuration (``newton.active = False``, modified Newton's
-        Jacobian): the motion is micrometres, the equations are linear to far below
-        the tolerance (the converged Newton solution differs by < 2e-6 of the peak on
-        the cantilever beam and the UFCMT, measured), and it halves the cost of a step.
+        Jacobian): the motion is small (nanometres to micrometres on the UFCMT, 1 mm on
+        the 1 m cantilever beam), the equations are linear to far below the tolerance
+        (the converged Newton solution differs by < 2e-6 of the peak on the cantilever
+        beam and the UFCMT, measured), and it halves the cost of a step.
         ``True``: Newton iterations to ``newton_tolerance``.
     newton_tolerance : float  [m, rad]
         exudyn Newton tolerance on the coordinate increment (residualMode 1).

@@ -2,9 +2,9 @@
 tables are there and every embedded image is loaded (naturalWidth > 0).
 
 Reduced: two example models, the rigid-body chain with every case and the cantilever
-beam with its mesh study (16 and 128 elements) but without time responses (exudyn's
-time integration of the 128-element beam takes minutes); the UFCMT's report is the
-CLI's (``ufcmt crosscheck --report DIR``).
+beam with its full (adaptive) mesh study but without time responses (exudyn's time
+integration of the 128-element beam takes 1.5 minutes idle, several under load); the
+UFCMT's report is the CLI's (``ufcmt crosscheck --report DIR``).
 """
 
 import shutil
@@ -13,7 +13,7 @@ import pytest
 
 from mstmm.modelfile import examples_dir
 
-from crosscheck.html import write_report
+from crosscheck.html import mac_figure, write_report
 from crosscheck.run import Options, check_model
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
@@ -21,10 +21,10 @@ CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
-    opts = Options(meshes=(16, 128))
+    opts = Options()
     checks = [check_model(examples_dir() / "spring_mass_chain.toml", opts),
               check_model(examples_dir() / "cantilever_beam.toml",
-                          Options(meshes=(16, 128), time_responses=False))]
+                          Options(time_responses=False))]
     return write_report(checks, tmp_path_factory.mktemp("report"), opts), checks
 
 
@@ -43,6 +43,8 @@ def test_report_in_the_browser(report):
             assert any(f"{c.model}: natural frequencies" in t for t in captions)
         assert any("convergence of exudyn" in t for t in captions)
         assert any("four-way differences" in t for t in captions)
+        assert any("step and mesh from predicted differences" in t for t in captions)
+        assert any("prediction against measurement" in t for t in captions)
         assert any("reductions" in t for t in captions)
         n_img = page.locator("img").count()
         assert n_img >= 8
@@ -61,3 +63,15 @@ def test_every_case_of_the_report_models_passes(report):
     for c in checks:
         for v in c.verdicts:
             assert v.passed, (v.name, v.value, v.tolerance)
+
+
+def test_mac_axes_count_modes_from_one(report):
+    """Mode 1 is the first row and column, as in the frequency table (not 0)."""
+    _, checks = report
+    c = checks[1]
+    fig = mac_figure(c)
+    ax = fig.axes[0]
+    n = len(c.study.mstmm)
+    assert ax.get_xlim() == (0.5, n + 0.5) and ax.get_ylim() == (0.5, n + 0.5)
+    ticks = [t for t in ax.get_xticks() if 0.5 <= t <= n + 0.5]
+    assert min(ticks) >= 1 and all(float(t).is_integer() for t in ticks)
