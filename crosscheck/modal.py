@@ -14,6 +14,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from mstmm._blas import single_threaded
 from mstmm.elements import Beam, RigidBody
 
 from crosscheck.exudyn_model import ExudynSettings, build_exudyn_model
@@ -125,6 +126,7 @@ def mstmm_modes(system, fmax_hz: float, modal=None) -> ModeSet:
                     "search_s": float(res.elapsed_s)})
 
 
+@single_threaded
 def exudyn_modes(system, fmax_hz: float, settings: Optional[ExudynSettings] = None,
                  rigid_body_modes: Optional[int] = None,
                  fmax_higher_hz: Optional[float] = None) -> ModeSet:
@@ -136,6 +138,10 @@ def exudyn_modes(system, fmax_hz: float, settings: Optional[ExudynSettings] = No
     of the static solver's default ``numericalDifferentiation`` settings).  The lowest
     ``rigid_body_modes`` eigenvalues (6 per free-floating part, numerically near zero but
     not exactly zero) are left out, as MSTMM leaves them out.
+
+    Runs on one BLAS thread (``mstmm._blas.single_threaded``): on this shared 2-core
+    machine OpenBLAS's spinning threads made the dense solution of the cantilever at 128
+    elements per beam take 5.3 s instead of 0.93 s under load (measured).
     """
     import dataclasses
     settings = dataclasses.replace(settings or ExudynSettings(), damping="none")

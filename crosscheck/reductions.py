@@ -35,6 +35,8 @@ from typing import Optional
 
 import numpy as np
 
+from mstmm._blas import single_threaded
+
 __all__ = ["ReductionOptions", "ReductionStudy", "reduction_study", "reduction_verdicts"]
 
 
@@ -161,6 +163,7 @@ def _frf(sys_, f):
     return np.moveaxis(H, -1, 0)
 
 
+@single_threaded
 def reduction_study(system, options: Optional[ReductionOptions] = None,
                     name: Optional[str] = None) -> ReductionStudy:
     """Hankel singular values, balanced and modal truncation, FRF error against order."""

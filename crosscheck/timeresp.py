@@ -55,6 +55,7 @@ from typing import Optional
 
 import numpy as np
 
+from mstmm._blas import single_threaded
 from mstmm.elements import Hinge
 
 __all__ = ["TimeOptions", "LoadCase", "FourWay", "four_way", "time_verdicts",
@@ -608,6 +609,7 @@ def choose_settings(system, ss, f_in, g_in, output, options: TimeOptions, runs: 
     return pred
 
 
+@single_threaded
 def four_way(system, path=None, options: Optional[TimeOptions] = None,
              fmu_dir=None, study=None, progress=None) -> FourWay:
     """The four engines on the cutting-force and ground-acceleration cases.
