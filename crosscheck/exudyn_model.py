@@ -7,13 +7,12 @@ independent oracle of the same physics:
 * every rigid body and lumped mass becomes an exudyn rigid body (node at its centre of
   mass, ``NodeRigidBodyRxyz``, identity reference rotation, its mass and full inertia
   tensor); a massless flake becomes a massless rigid body held by its rigid hinges;
-* every elastic hinge becomes a 6-DOF rigid-body spring-damper
-  (``ObjectConnectorRigidBodySpringDamper``, what ``CreateRigidBodySpringDamper`` makes,
-  intrinsic formulation) in the hinge frame, with both markers at the hinge point (the
-  spring is unloaded in the reference configuration) and the hinge's dampers; the
-  directions a hinge holds rigidly (``inf``) become an ``ObjectJointGeneric`` with those
-  axes constrained.  The markers are made here because a beam end is a node (a
-  ``MarkerNodeRigid``), which the ``Create*`` helpers do not place at a point;
+* every elastic hinge becomes a 6-DOF rigid-body spring-damper made by
+  ``mbs.CreateRigidBodySpringDamper`` (intrinsic formulation) in the hinge frame
+  (``rotationMatrixJoint``), with both ends at the hinge point (the spring is unloaded
+  in the reference configuration; a beam end is its end node) and the hinge's dampers;
+  the directions a hinge holds rigidly (``inf``) become an ``ObjectJointGeneric`` with
+  those axes constrained, on rigid markers in the same frame;
 * every beam becomes ``N`` ``ObjectBeamGeometricallyExact`` elements on Rxyz nodes in the
   beam frame, with a ``BeamSection`` of EA, GA, GJ, EI_y, EI_z, mass and rotary inertia
   per length (see :class:`ExudynSettings` for the shear and rotary-inertia factors that
@@ -382,24 +381,31 @@ def _rigid_marker(model, end, at, R, eii):
 
 
 def _add_hinge(model: ExudynModel, h: Hinge, eii):
+    """The elastic directions through ``mbs.CreateRigidBodySpringDamper`` in the hinge
+    frame (``rotationMatrixJoint`` = the hinge frame, ``useGlobalFrame``: the bodies and
+    the ground have the identity reference rotation, a beam-end node its beam frame,
+    which the helper accounts for), both ends at the hinge point; the rigid directions
+    through an ``ObjectJointGeneric`` on markers in the same frame."""
     mbs = model.mbs
     R = np.array(h.frame, dtype=float)
     a, b = h.between
-    m0, rot0 = _rigid_marker(model, a, h.at, R, eii)
-    m1, rot1 = _rigid_marker(model, b, h.at, R, eii)
-    rot = {}
-    if rot0 is not None:
-        rot["rotationMarker0"] = rot0
-    if rot1 is not None:
-        rot["rotationMarker1"] = rot1
     rigid = np.concatenate([np.isinf(h.k), np.isinf(h.kr)])
     k6 = np.where(rigid, 0.0, np.concatenate([h.k, h.kr]))
     c, cr = _hinge_damping(h, model.settings)
     c6 = np.where(rigid, 0.0, np.concatenate([c, cr]))
     if (~rigid).any():
-        mbs.AddObject(eii.ObjectConnectorRigidBodySpringDamper(
-            markerNumbers=[m0, m1], stiffness=np.diag(k6), damping=np.diag(c6),
-            useIntrinsicFormulation=True, **rot))
+        (i0, p0), (i1, p1) = _item_at(model, a, h.at), _item_at(model, b, h.at)
+        mbs.CreateRigidBodySpringDamper(
+            itemNumbers=[i0, i1], localPosition0=p0, localPosition1=p1,
+            stiffness=np.diag(k6), damping=np.diag(c6), rotationMatrixJoint=R,
+            useGlobalFrame=True, useIntrinsicFormulation=True, show=False)
     if rigid.any():
+        m0, rot0 = _rigid_marker(model, a, h.at, R, eii)
+        m1, rot1 = _rigid_marker(model, b, h.at, R, eii)
+        rot = {}
+        if rot0 is not None:
+            rot["rotationMarker0"] = rot0
+        if rot1 is not None:
+            rot["rotationMarker1"] = rot1
         mbs.AddObject(eii.ObjectJointGeneric(
             markerNumbers=[m0, m1], constrainedAxes=[int(x) for x in rigid], **rot))
