@@ -9,6 +9,10 @@ Model: a random 20-body tree of rigid bodies and hinges, closed by two extra hin
 * the cost of one determinant evaluation (sparse matrix and LU),
 * ``scipy.linalg.eigh`` on the global M, K of the same model (beam as 24 FE elements),
   on one BLAS thread (a multi-threaded eigh on a loaded machine swung 10 ms - 3.7 s),
+  the minimum of 20 runs,
+* the ratio of the two in wall time and in CPU time (on a loaded machine the long
+  search is preempted far more often than the short eigh, so the wall ratio is biased
+  against the search; the CPU ratio is not) and the load average,
 * the machine it ran on.
 
 Run: ``python benchmarks/bench_eigen.py``.  Not a test: timings on shared machines are
@@ -56,13 +60,22 @@ def build(n_bodies=20, seed=7) -> System:
     return System(tuple(els), name="bench tree")
 
 
-def _best(fn, repeat=3):
-    """Minimum wall time of ``repeat`` runs (and the last result)."""
-    best, out = np.inf, None
+CPU = {}
+
+
+def _best(fn, repeat=3, key=None):
+    """Minimum wall time of ``repeat`` runs (and the last result); the minimum CPU time
+    of this process is kept in ``CPU[key]`` (a loaded machine preempts a 0.5 s search far
+    more often than a 5 ms eigh, which inflates the wall-time ratio; CPU time is what
+    each computation itself costs)."""
+    best, cpu, out = np.inf, np.inf, None
     for _ in range(repeat):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         out = fn()
         best = min(best, time.perf_counter() - t)
+        cpu = min(cpu, time.process_time() - c)
+    if key:
+        CPU[key] = cpu
     return best, out
 
 
@@ -75,7 +88,7 @@ def main():
     print(f"model: {len(system.bodies)} bodies, {len(system.hinges)} hinges, "
           f"{len(system.topology.cuts)} cuts; sparse characteristic matrix {ex.n} x {ex.n}, "
           f"{ex.nnz} nonzeros")
-    t_mstmm, res = _best(lambda: natural_frequencies(system, fmax_hz=2000.0))
+    t_mstmm, res = _best(lambda: natural_frequencies(system, fmax_hz=2000.0), key="mstmm")
     print(f"MSTMM: {len(res)} modes below 2 kHz in {t_mstmm:.3f} s (min of 3; "
           f"{res.path}, verified={res.verified}, independent count {res.expected_count}), "
           f"{res.evaluations} determinant evaluations = {res.evaluations / len(res):.2f} "
@@ -93,16 +106,20 @@ def main():
     print(f"one determinant evaluation (build + sparse LU): {t_eval * 1e3:.3f} ms")
     gm = GlobalModel(system, beam_elements=24)
     with single_threaded_ctx():
-        t_eigh, ev = _best(lambda: scipy.linalg.eigh(gm.K, gm.M, eigvals_only=True))
+        t_eigh, ev = _best(lambda: scipy.linalg.eigh(gm.K, gm.M, eigvals_only=True),
+                           repeat=20, key="eigh")
     f_glob = np.sqrt(np.clip(ev, 0, None)) / (2 * np.pi)
     n_glob = int(np.sum(f_glob <= 2000.0))
     print(f"global formulation: n = {gm.M.shape[0]} dof, scipy.linalg.eigh (one BLAS "
-          f"thread, min of 3) {t_eigh * 1e3:.2f} ms, {n_glob} modes below 2 kHz")
+          f"thread, min of 20) {t_eigh * 1e3:.2f} ms, {n_glob} modes below 2 kHz")
     f_m = res.frequencies_hz
     k = min(f_m.size, n_glob)
     print(f"max relative difference of the first {k} frequencies: "
           f"{np.max(np.abs(f_m[:k] - f_glob[:k]) / f_glob[:k]):.2e} (beam FE error included)")
-    print(f"ratio MSTMM search / eigh: {t_mstmm / t_eigh:.0f}x  (target <= 100x)")
+    print(f"ratio MSTMM search / eigh: {t_mstmm / t_eigh:.0f}x wall, "
+          f"{CPU['mstmm'] / CPU['eigh']:.0f}x CPU (search {CPU['mstmm']:.3f} s, eigh "
+          f"{CPU['eigh'] * 1e3:.2f} ms of CPU)  (target <= 100x)")
+    print(f"load average during the run: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cpus")
 
 
 def single_threaded_ctx():

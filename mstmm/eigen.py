@@ -435,15 +435,15 @@ def seeded_search(finder: RootFinder, oracle_w, wmin: float, wmax: float, *,
     room = np.minimum(centres - cuts[:-1], cuts[1:] - centres) / centres
     d = np.minimum(probe, 0.25 * room)
     lo, hi = centres * (1 - d), centres * (1 + d)
-    # the probes and the band edges first; an interior cut only where its two
-    # neighbouring brackets need it (see _lazy_cuts)
+    # the probes and the band edges, then the interior cuts (see _cut_values)
     nc, ncl = cuts.size, centres.size
     s, l = finder.det_many(np.concatenate([cuts[[0, -1]], lo, hi]))
     if np.any(s == 0):
         raise SeedFailure("det vanishes exactly at a probe point")
     slo, llo = s[2:2 + ncl], l[2:2 + ncl]
     shi, lhi = s[2 + ncl:], l[2 + ncl:]
-    sc, lc = _lazy_cuts(finder, cuts, [m for _, m in cl], s[:2], l[:2], slo, llo, shi, lhi)
+    sc, lc = _cut_values(finder, cuts, [m for _, m in cl], s[:2], l[:2], slo, llo, shi,
+                         lhi, lazy=count)
     brackets = []
     odd = []
     roots = []
@@ -492,20 +492,18 @@ def seeded_search(finder: RootFinder, oracle_w, wmin: float, wmax: float, *,
     return [r for _, r in roots]
 
 
-def _lazy_cuts(finder, cuts, sizes, s_edge, l_edge, slo, llo, shi, lhi):
-    """Signs and log|det| at the cut points between the brackets, evaluating only the
-    cuts that can change a verdict.
+def _cut_values(finder, cuts, sizes, s_edge, l_edge, slo, llo, shi, lhi, lazy=False):
+    """Signs and log|det| at the cut points between the brackets.
 
-    A bracket is *plain* when its probes show exactly what its cluster needs (one sign
-    change across the probes of an odd cluster, none for an even one) and the signs at
-    the two probes facing each other across a gap agree.  An interior cut between two
-    plain brackets cannot change the verdict of either: if its sign agreed with the
-    probes on both sides it adds nothing, and if it differed from both, the gap would
-    hold a pair of roots that no sign test at these points could see had the cut been
-    placed elsewhere (pairs in a gap are the argument count's and the oracle count's
-    to find, as they are inside a probe pair).  Such a cut takes the common sign of its
-    neighbouring probes (and the mean of their log|det|); every other cut is evaluated,
-    in one batch.  This saves one evaluation per mode where the seeds are good.
+    Every interior cut is evaluated (one batch), unless ``lazy``: then a cut between two
+    brackets whose probes already show what their clusters need (one sign change across
+    the probes of an odd cluster, none for an even one, the same sign on the two probes
+    facing each other across the gap) takes that common sign unevaluated.  The cut's
+    own sign is a check: differing from both neighbouring probes, it reveals an odd
+    number of roots on each side of it that the oracle does not have (a review found
+    two missing modes straddling a cut accepted without it).  ``lazy`` is therefore used
+    only where the argument-principle count checks every bracket afterwards, which sees
+    such roots.
     """
     n = cuts.size
     sc = np.empty(n)
@@ -515,7 +513,7 @@ def _lazy_cuts(finder, cuts, sizes, s_edge, l_edge, slo, llo, shi, lhi):
     ok = np.where(sizes % 2 == 1, slo * shi < 0, slo * shi > 0)
     need = []
     for j in range(1, n - 1):             # cut j lies between bracket j-1 and bracket j
-        if ok[j - 1] and ok[j] and shi[j - 1] * slo[j] > 0:
+        if lazy and ok[j - 1] and ok[j] and shi[j - 1] * slo[j] > 0:
             sc[j], lc[j] = shi[j - 1], 0.5 * (lhi[j - 1] + llo[j])
         else:
             need.append(j)

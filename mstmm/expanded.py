@@ -58,19 +58,20 @@ def _parity(p: np.ndarray) -> int:
 
 
 _LU_OPTIONS = dict(DiagPivotThresh=1.0, ColPerm="NATURAL", SymmetricMode=True,
-                   PanelSize=1, Relax=1)
+                   PanelSize=1)
 
 
 def _lu(A):
     """SuperLU of ``A`` in its natural column order with partial pivoting.
 
-    ``panel_size=1, relax=1``: no supernode panels.  These matrices are small per column
-    (12-wide blocks), and SuperLU's default panels (10/8) cost more than they save:
-    measured 0.55 -> 0.31 ms on the 348 x 348 matrix of benchmarks/bench_eigen.py,
-    0.47 -> 0.36 ms on the UFCMT, 9.4 -> 7.2 ms on a 1000-body chain (12012 x 12012),
-    with the same pivots (identical log|det|).
+    ``panel_size=1``: no panels of columns.  These matrices are short per column
+    (12-wide blocks) and SuperLU's default panels (10) cost more than they save (see
+    docs/eigen.md for the figures).  The panel changes the rounding, and at near-ties
+    the pivot rows: log|det| moves by ~1e-11 and the roots by < 1e-12 (relative).
+    ``relax`` keeps its default: ``relax=1`` made SuperLU crash (SIGSEGV, not an
+    exception) on exactly singular matrices in a review's reproducer.
     """
-    return splu(A, permc_spec="NATURAL", diag_pivot_thresh=1.0, panel_size=1, relax=1)
+    return splu(A, permc_spec="NATURAL", diag_pivot_thresh=1.0, panel_size=1)
 
 
 try:     # SuperLU's factorisation without splu's checks and without building L and U
@@ -85,10 +86,14 @@ def _raw_csc(arrays, shape):
 
 
 def _u_diagonal(lu, n: int) -> np.ndarray:
-    """Diagonal of SuperLU's U factor (raw arrays when available)."""
+    """Diagonal of SuperLU's U factor (raw arrays when available: scipy still fills L's
+    and U's arrays, but no sparse matrices are built around them)."""
     if _gstrf is None:                                            # pragma: no cover
         return lu.U.diagonal()
     data, indices, indptr = lu.U
+    last = indptr[1:n + 1] - 1
+    if np.all(last >= indptr[:n]) and np.array_equal(indices[last], _arange(n)):
+        return data[last]                 # U's columns end on their diagonal (the rule)
     nz = int(indptr[n])                   # SuperLU's arrays may carry spare room
     data, indices = data[:nz], indices[:nz]
     cols = np.repeat(np.arange(n), np.diff(indptr[:n + 1]))
@@ -96,6 +101,16 @@ def _u_diagonal(lu, n: int) -> np.ndarray:
     d = np.zeros(n, dtype=data.dtype)
     d[cols[on]] = data[on]
     return d
+
+
+_ARANGE = {}
+
+
+def _arange(n: int) -> np.ndarray:
+    a = _ARANGE.get(n)
+    if a is None:
+        a = _ARANGE[n] = np.arange(n)
+    return a
 
 
 def _factor(A):
@@ -108,17 +123,25 @@ def _factor(A):
 
 
 class _Parity:
-    """Sign of SuperLU's row permutation, remembered per permutation (partial pivoting
-    picks the same rows over long stretches of frequency)."""
+    """Sign of SuperLU's row permutation, remembered per permutation on small matrices
+    (partial pivoting picks the same rows over stretches of frequency: 72 distinct
+    permutations in 111 evaluations on the UFCMT).  Large matrices are not cached: there
+    every permutation differs (a review: 2500 of 2500 on a 1000-body chain) and the
+    parity is cheap beside the factorisation."""
+
+    MAX_N = 2048
+    MAX_ENTRIES = 1024                    # at most 8 MiB of keys
 
     def __init__(self):
         self.memo = {}
 
     def __call__(self, p):
+        if p.size > self.MAX_N:
+            return _parity(p)
         key = p.tobytes()
         v = self.memo.get(key)
         if v is None:
-            if len(self.memo) > 4096:
+            if len(self.memo) >= self.MAX_ENTRIES:
                 self.memo.clear()
             v = self.memo[key] = _parity(p)
         return v

@@ -184,10 +184,15 @@ def field_expm(F) -> np.ndarray:
     none of which cancels for real ``x`` (the 2-cycles are kept apart because there the
     same formulas would subtract ``cosh`` from ``cos``).  Below ``|x| = 1`` (``|y| = 1``)
     the series ``f_j = sum_m x^(4m) / (4m + j)!`` is summed directly.  Agrees with a
-    50-digit ``mpmath.expm`` entry by entry to 1e-15 up to ``beta s = 6``
-    (tests/unit/test_field_expm.py), and is one batched evaluation where scipy's batched
+    40-digit ``mpmath.expm`` entry by entry to better than 1e-13 (measured <= 1e-14 on
+    every bundled beam, real, complex and damped, up to ``beta s = 36``;
+    tests/unit/test_field_expm.py), and is one batched evaluation where scipy's batched
     ``expm`` loops over the matrices (0.02 s against 6 s for 1200 matrices).  Real or
     complex ``F`` (complex frequency, beam damping).
+
+    Raises ``ValueError`` when ``F^4`` is not diagonal, i.e. the field matrix is not made
+    of such cycles (a beam theory with rotary inertia, shear or preload would couple
+    them): use ``scipy.linalg.expm`` for those.
     """
     F = np.asarray(F)
     m = F.shape[-1]
@@ -199,7 +204,12 @@ def field_expm(F) -> np.ndarray:
     off[:, idx, idx] = 0
     two = ~np.any(off != 0, axis=2)                  # rows of 2-cycles (and zero rows)
     cplx = np.iscomplexobj(F)
-    z = np.einsum("nij,nji->ni", F3, F)              # (F^4)_ii
+    F4 = F3 @ F
+    z = F4[:, idx, idx].copy()
+    F4[:, idx, idx] = 0
+    if np.any(F4 != 0):
+        raise ValueError("field_expm: F^4 is not diagonal; the field matrix is not made "
+                         "of 2- and 4-cycles (use scipy.linalg.expm)")
     q2 = d2.astype(complex)
     q4 = z.astype(complex)
     with np.errstate(all="ignore"):

@@ -168,6 +168,10 @@ def test_seeded_path_with_the_true_oracle(chain):
 
 @pytest.mark.parametrize("case, message", [
     ("drop", "sign changes"),           # a missing mode: two roots in one bracket
+    # two adjacent modes missing, one on each side of the cut between their neighbours:
+    # every probe looks right, only the cut's own sign shows them (a review found them
+    # accepted when such cuts were not evaluated)
+    ("droppair", "sign changes"),
     ("extra", "sign changes"),          # a spurious mode: a bracket without a root
     ("edge", "band edge"),              # a mode on the band edge
     ("pair", "sign changes"),           # a simple root claimed to be double
@@ -179,6 +183,10 @@ def test_each_failed_check_falls_back_to_the_full_search(chain, monkeypatch, cas
     bad = list(o)
     if case == "drop":
         del bad[3]
+    elif case == "droppair":
+        i = next(i for i in range(1, len(o) - 2)
+                 if o[i] < np.sqrt(o[i - 1] * o[i + 2]) < o[i + 1])
+        del bad[i:i + 2]
     elif case == "extra":
         bad.insert(3, 0.5 * (o[2] + o[3]))
     elif case == "edge":

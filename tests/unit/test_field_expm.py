@@ -83,3 +83,12 @@ def test_large_beta_s_stays_accurate():
     beam = BEAMS[0]
     F = beam_field_matrix(beam, np.array([1.2e6]))[0] * 0.2         # beta s ~ 28
     assert _entrywise(field_expm(F[None])[0], _reference(F).real) < 1e-12
+
+
+def test_refuses_a_matrix_that_is_not_made_of_cycles():
+    """A coupling between the blocks (e.g. rotary inertia or preload in another beam
+    theory) must not silently get the wrong exponential."""
+    F = beam_field_matrix(BEAMS[0], np.array([500.0])) * 0.1
+    F[0, 1, 0] = 1e-3
+    with pytest.raises(ValueError, match="not diagonal"):
+        field_expm(F)
