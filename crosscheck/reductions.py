@@ -22,9 +22,14 @@ model's modal damping ratio at the median mode of the band), which MSTMM's direc
 reduced models can be measured against the direct FRF as well as against the full one.
 
 Error measure: for every channel, the largest |H_r(f) - H(f)| over 0-1.5 kHz divided by
-the largest |H(f)| of the outputs of the same quantity over the inputs of the same kind
-(a cross channel that is zero by symmetry is measured against the real response level,
-not its own round-off); the worst channel of the displacement outputs.
+the channel's own peak |H(f)|, but by no less than ``CHANNEL_FLOOR`` (1 %) of the
+largest peak of the outputs of the same quantity over the inputs of the same kind (a
+cross channel that is zero by symmetry is so measured against a real response level,
+not its own round-off); the worst channel of the displacement outputs.  Until
+2026-12-17 the scale was the group's largest peak itself, which measured the UFCMT's
+``tip_rel_z / Fz`` (peak 3.1e-7 m/N) against ``tip_rel_y / Fy`` (3.5e-6 m/N): an
+18-mode truncation that misses the 978 Hz holder mode by 20 % of that channel's peak
+came out at 1.7 % and was recommended.
 """
 
 from __future__ import annotations
@@ -112,15 +117,24 @@ class ReductionStudy:
             float(0.5 * self.mode_hz[0])
 
 
-def channel_error(H, Href, rows=None, groups=None, out_groups=None) -> float:
+#: a channel is measured against its own peak, but against no less than this share of
+#: the largest peak of its group (same output quantity, same input kind): channels
+#: weaker than 1 % of the strongest of their kind are zero by symmetry (round-off,
+#: 1e-9 of it and less on the UFCMT) or too weak to matter at 2 % of their own level
+CHANNEL_FLOOR = 1e-2
+
+
+def channel_error(H, Href, rows=None, groups=None, out_groups=None,
+                  floor: float = CHANNEL_FLOOR) -> float:
     """Worst channel of max_f |H - Href| divided by the channel's scale.
 
-    ``H`` has shape (n_f, n_out, n_in).  The scale of channel (i, j) is the largest
-    |Href| over the outputs of the same group as ``i`` (``out_groups``, e.g. the
-    quantity) and the inputs of the same group as ``j`` (``groups``, e.g. the kind):
-    the response level of that kind of input in that quantity.  A channel that is zero
-    by symmetry (its own |Href| is round-off) is so measured against the real response,
-    not against itself.  Without groups every channel is its own group.
+    ``H`` has shape (n_f, n_out, n_in).  The scale of channel (i, j) is its own peak
+    |Href|, but at least ``floor`` times the largest |Href| over the outputs of the same
+    group as ``i`` (``out_groups``, e.g. the quantity) and the inputs of the same group
+    as ``j`` (``groups``, e.g. the kind).  A channel that is zero by symmetry (its own
+    |Href| is round-off) is so measured against the real response level, not against
+    itself; every real channel against itself.  Without groups every channel is its
+    own group.
     """
     rows = list(range(H.shape[1])) if rows is None else list(rows)
     groups = list(range(H.shape[2])) if groups is None else list(groups)
@@ -133,7 +147,7 @@ def channel_error(H, Href, rows=None, groups=None, out_groups=None) -> float:
         same_o = [k for k, h in enumerate(og) if h == gi]
         for j, g in enumerate(groups):
             same = [k for k, h in enumerate(groups) if h == g]
-            scale[i, j] = peak[np.ix_(same_o, same)].max()
+            scale[i, j] = max(peak[i, j], floor * peak[np.ix_(same_o, same)].max())
     ok = scale > 0
     return float((d[ok] / scale[ok]).max()) if ok.any() else 0.0
 
@@ -299,11 +313,16 @@ def reduction_verdicts(model: str, st: ReductionStudy) -> list:
                    max_rel_error=st.full_vs_direct,
                    details={"all_channels": st.full_vs_direct_all,
                             "outputs": st.disp_outputs, **st.settings})]
-    for key, rec, table in (("balred_order", st.recommended_balanced, st.balanced),
-                            ("modal_order", st.recommended_modes, st.modal)):
+    rows = [st.outputs.index(o) for o in st.disp_outputs] or list(range(len(st.outputs)))
+    for key, rec, table, H in (("balred_order", st.recommended_balanced, st.balanced,
+                                st.H_balanced),
+                               ("modal_order", st.recommended_modes, st.modal, st.H_modal)):
         val = table[rec][1] if rec is not None else float("inf")
+        # largest |H_r - H_direct| of the displacement channels [m/N or m/(m/s^2)]
+        ab = float(np.abs(H[:, rows] - st.H_direct[:, rows]).max()) if H is not None \
+            else float("inf")
         out.append(verdict(CASES[key], model, val if np.isfinite(val) else 1e300,
-                           max_rel_error=val,
+                           max_abs_error=ab, max_rel_error=val,
                            details={"recommended": rec,
                                     "recommended_fmax_hz": st.recommended_fmax_hz
                                     if key == "modal_order" else None,

@@ -136,7 +136,8 @@ def test_channel_error_scales_cross_channels_by_the_output():
     H[:, 0, 1] = 1e-16                     # zero by symmetry, round-off
     G = H.copy()
     G[:, 0, 1] = 2e-16
-    assert channel_error(G, H, groups=["force", "force"]) < 1e-15
+    # 1e-16 against 1 % of the real channel: 1e-14, not 100 %
+    assert channel_error(G, H, groups=["force", "force"]) == pytest.approx(1e-14)
     assert channel_error(G, H) == pytest.approx(1.0)
     # one input, two outputs of one quantity: the symmetric zero row against the other
     H2 = np.zeros((3, 2, 1), complex)
@@ -144,3 +145,17 @@ def test_channel_error_scales_cross_channels_by_the_output():
     G2 = H2.copy()
     G2[:, 1, 0] = 4e-21
     assert channel_error(G2, H2, out_groups=["displacement"] * 2) < 1e-15
+
+
+def test_channel_error_measures_a_real_channel_against_itself():
+    """A real channel ten times weaker than the strongest of its kind (the UFCMT's
+    tip_rel_z / Fz against tip_rel_y / Fy) that is 20 % off must come out at 20 %, not at
+    the 2 % its error is of the stronger channel (the old measure recommended an 18-mode
+    truncation of the UFCMT that missed the holder mode this way)."""
+    H = np.ones((3, 2, 2), complex)
+    H[:, 1, 1] = 0.1                              # the weaker real channel
+    G = H.copy()
+    G[1, 1, 1] = 0.12
+    err = channel_error(G, H, groups=["force", "force"],
+                        out_groups=["displacement"] * 2)
+    assert err == pytest.approx(0.2)
