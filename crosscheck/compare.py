@@ -187,8 +187,14 @@ def modal_verdicts(model: str, study) -> list:
                    details={"mstmm_hz": ref.frequencies_hz.tolist(),
                             "exudyn_hz": ex.frequencies_hz.tolist(), **settings})]
     rich = study.richardson()
+    last_change = 0.0                        # |f_N - f_M| of the last two meshes [Hz]
+    if len(study.exudyn) > 1 and len(study.exudyn[-1]) == len(study.exudyn[-2]):
+        d = study.exudyn[-1].frequencies_hz - study.exudyn[-2].frequencies_hz
+        last_change = float(np.abs(d).max()) if d.size else 0.0
+    elif len(study.exudyn) > 1:
+        last_change = float("inf")
     out.append(verdict(CASES["mesh_convergence"], model, rich[-1],
-                       max_abs_error=float("nan"), max_rel_error=rich[-1],
+                       max_abs_error=last_change, max_rel_error=rich[-1],
                        details={"meshes": list(study.meshes),
                                 "richardson": [None if not np.isfinite(x) else float(x)
                                                for x in rich],

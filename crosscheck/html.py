@@ -209,12 +209,25 @@ def _reduction(sec, check):
     fig.tight_layout()
     sec.figure(fig, f"{check.model}: Hankel singular values and FRF error of the reduced "
                     "models (dashed: the tolerance)")
-    # an overlay of the main displacement channel
-    o = st.disp_outputs[0] if st.disp_outputs else st.outputs[0]
-    i = st.outputs.index(o)
-    fig, axs = plt.subplots(1, len(st.inputs[:2]), figsize=(9, 3.4), squeeze=False)
-    for k, inp in enumerate(st.inputs[:2]):
-        j = st.inputs.index(inp)
+    # overlays of the direct channels (issue 10: Fz, ag_z -> tip_rel_z, tip_acc_z): the
+    # displacement along the force to the force and to the ground input, and the
+    # acceleration along it to the force; cross channels are zero by symmetry
+    from crosscheck.timeresp import choose_channels
+    f_in, g_in, o = choose_channels(check.system)
+    if o not in st.outputs:
+        o = st.disp_outputs[0] if st.disp_outputs else st.outputs[0]
+    d = np.asarray(check.system.output(o).direction, float)
+    acc = [x.name for x in check.system.outputs if x.name in st.outputs and
+           x.quantity == "acceleration" and abs(abs(np.asarray(x.direction, float) @ d) - 1)
+           < 1e-9]
+    panels = [(o, i) for i in (f_in, g_in) if i in st.inputs]
+    if acc and f_in in st.inputs:
+        panels.append((acc[0], f_in))
+    panels = panels or [(o, st.inputs[0])]
+    fig, axs = plt.subplots(1, len(panels), figsize=(3.3 * len(panels) + 1.5, 3.4),
+                            squeeze=False)
+    for k, (out, inp) in enumerate(panels):
+        i, j = st.outputs.index(out), st.inputs.index(inp)
         ax = axs[0, k]
         f = st.frequency_hz
         ax.semilogy(f, np.abs(st.H_direct[:, i, j]), lw=2.5, label="MSTMM direct")
@@ -227,7 +240,7 @@ def _reduction(sec, check):
             ax.semilogy(f, np.abs(st.H_modal[:, i, j]), "-.", lw=1,
                         label=f"modal {st.recommended_modes} modes")
         ax.set_xlabel("f [Hz]")
-        ax.set_title(f"|{o} / {inp}|")
+        ax.set_title(f"|{out} / {inp}|", fontsize=9)
         ax.legend(fontsize=6)
     fig.tight_layout()
     sec.figure(fig, f"{check.model}: FRF overlays of the reduced models")
