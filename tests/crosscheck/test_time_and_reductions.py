@@ -85,6 +85,15 @@ def test_step_and_mesh_choice_on_the_cantilever():
         assert 3.0 < parts[a] / parts[b] < 5.0, parts
 
 
+def test_four_way_cantilever_reduced():
+    from crosscheck.modal import convergence_study
+    path = examples_dir() / "cantilever_beam.toml"
+    study = convergence_study(load_model(path), 1200.0)
+    fw = _check_time(path, TimeOptions(duration=0.15), study)
+    assert fw.options.beam_elements in study.meshes
+    assert fw.prediction.total("cutting force") <= fw.options.prediction_budget
+
+
 def test_four_way_ufcmt_reduced():
     _check_time(default_model_path(), TimeOptions(duration=0.15, beam_elements=4))
 
