@@ -282,12 +282,14 @@ def build_report(checks, options=None):
     speed = []
     for c in checks:
         st = c.study
-        ok = [k for k, ex in enumerate(st.exudyn)
-              if np.nanmax(np.abs(st.rel_errors()[k])) <= 0.005]
+        rel = st.rel_errors()
+        ok = [k for k, ex in enumerate(st.exudyn)        # every mode there and within
+              if len(ex) == len(st.mstmm) and np.max(np.abs(rel[k]), initial=0.0) <= 0.005]
         if ok:
             k = ok[0]
-            speed.append([c.model, st.mstmm.elapsed_s, st.meshes[k], st.exudyn[k].elapsed_s,
-                          st.exudyn[k].settings["n_ode2"]])
+            speed.append([c.model, st.mstmm.elapsed_s,
+                          st.meshes[k] if st.meshes[k] else "no beams",
+                          st.exudyn[k].elapsed_s, st.exudyn[k].settings["n_ode2"]])
     summary.table(["model", "MSTMM modes+shapes [s]", "exudyn mesh at 0.5 %",
                    "exudyn eigen [s]", "exudyn ODE2 coordinates"], speed,
                   caption="speed at equal accuracy: the coarsest exudyn mesh within 0.5 % "
