@@ -201,6 +201,8 @@ def _reduction(sec, check):
                     label="balred vs full")
     axs[1].semilogy([2 * k for k in rm], [max(st.modal[k][1], 1e-12) for k in rm], "s-",
                     ms=3, label="modal vs direct")
+    axs[1].semilogy([2 * k for k in rm], [max(st.modal[k][0], 1e-12) for k in rm], "+:",
+                    ms=4, label="modal vs full")
     axs[1].axhline(st.settings["tolerance"], color="k", ls="--", lw=0.8)
     axs[1].set_xlabel("order (states)")
     axs[1].set_ylabel("FRF error [-]")
