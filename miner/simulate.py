@@ -219,29 +219,34 @@ def simulate(cases: list[Prepared], *, t_end: float | None = None, t_drop: float
     pen0 = np.empty((B, nt))
     y = np.zeros((B, 12))
     y[:, :6] = q_op[:, :6]
-    start = time.perf_counter()
-    for k in range(n + 1):
-        t = k * dt
-        d1, wl, q, u = rhs(t, y)
-        if k >= k0:
-            j = k - k0
-            rec[:, j, :3] = wl.force; rec[:, j, 3:6] = wl.moment
-            rec[:, j, 6] = P[:, ik[0]] * (q[:, 2] - P[:, ik[2]]) + P[:, ik[1]] * u[:, 2]
-            rec[:, j, 7] = P[:, ik[3]] * (q[:, 1] - P[:, ik[5]]) + P[:, ik[4]] * u[:, 1]
-            pen0[:, j] = wl.penetration[:, 0]
-            if record_q:
-                rq[:, j] = q
-        if k == n:
-            break
-        d2 = rhs(t + dt / 2, y + dt / 2 * d1)[0]
-        d3 = rhs(t + dt / 2, y + dt / 2 * d2)[0]
-        d4 = rhs(t + dt, y + dt * d3)[0]
-        y = y + dt / 6 * (d1 + 2 * d2 + 2 * d3 + d4)
-        if not np.all(np.isfinite(y)):
-            raise FloatingPointError(f"simulate: the integration diverged at t = {t:.4f} s")
-        tm.steps += 1
-        if progress is not None and k % 500 == 0:
-            progress(k / n)
+    # BLAS on one thread: the products here are tiny (24 x 12 @ 12 x 32), and OpenBLAS's
+    # spinning helper threads cost ~30 % when two workers share two cores
+    # (benchmarks/bench_miner.py, Dask: 32 s vs 23 s on one worker beside other jobs)
+    from threadpoolctl import threadpool_limits
+    with threadpool_limits(limits=1, user_api="blas"):
+        start = time.perf_counter()
+        for k in range(n + 1):
+            t = k * dt
+            d1, wl, q, u = rhs(t, y)
+            if k >= k0:
+                j = k - k0
+                rec[:, j, :3] = wl.force; rec[:, j, 3:6] = wl.moment
+                rec[:, j, 6] = P[:, ik[0]] * (q[:, 2] - P[:, ik[2]]) + P[:, ik[1]] * u[:, 2]
+                rec[:, j, 7] = P[:, ik[3]] * (q[:, 1] - P[:, ik[5]]) + P[:, ik[4]] * u[:, 1]
+                pen0[:, j] = wl.penetration[:, 0]
+                if record_q:
+                    rq[:, j] = q
+            if k == n:
+                break
+            d2 = rhs(t + dt / 2, y + dt / 2 * d1)[0]
+            d3 = rhs(t + dt / 2, y + dt / 2 * d2)[0]
+            d4 = rhs(t + dt, y + dt * d3)[0]
+            y = y + dt / 6 * (d1 + 2 * d2 + 2 * d3 + d4)
+            if not np.all(np.isfinite(y)):
+                raise FloatingPointError(f"simulate: the integration diverged at t = {t:.4f} s")
+            tm.steps += 1
+            if progress is not None and k % 500 == 0:
+                progress(k / n)
     tm.total = time.perf_counter() - start
     tm.integrator = tm.total - tm.model - tm.contact - tm.solve
     t = np.arange(k0, n + 1) * dt

@@ -12,8 +12,8 @@ from miner.studies import run_study, study_cases
 def test_step_halving_changes_dels_by_less_than_two_percent(par):
     """RK4 at the model file's 2 ms against 1 ms over 1.2 s (0.2 s dropped): the DELs
     agree to 2 %, the accuracy docs/miner.md claims for the studies (measured over 3 s:
-    Fy 1.0 %, the sharp gage-cutter entries; every other channel <= 0.4 %; at 4 ms Fy is
-    off by 6 %, which is why the step is 2 ms)."""
+    every channel <= 0.2 %, at 4 ms <= 0.8 %; the bound leaves room for the shorter
+    record and fails for a step that resolves the gage cutters' entries badly)."""
     pr = prepare(par)
     a = simulate([pr], t_end=1.2, t_drop=0.2, dt=0.002, record_q=False)
     b = simulate([pr], t_end=1.2, t_drop=0.2, dt=0.001, record_q=False)
