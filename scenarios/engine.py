@@ -28,6 +28,7 @@ import numpy as np
 log = logging.getLogger("scenarios")
 
 __all__ = ["INPUTS", "FMAX_HZ", "TimeResponse", "run", "ensure_fmu", "mode_frequencies",
+           "model_file_sha256", "fmu_model_sha256", "file_sha256",
            "ufcmt_system", "table3_to_model_mode", "model_to_table3_mode"]
 
 INPUTS = ("Fx", "Fy", "Fz", "ag_x", "ag_y", "ag_z")
@@ -62,6 +63,35 @@ class TimeResponse:
 def ufcmt_system():
     from mstmm.modelfile import default_model_path, load_model
     return load_model(default_model_path())
+
+
+def file_sha256(path) -> str:
+    """sha256 (hex) of a file's bytes."""
+    import hashlib
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def model_file_sha256() -> str:
+    """sha256 of the bundled model file (``mstmm/models/ufcmt.toml``) as it is now."""
+    from mstmm.modelfile import default_model_path
+    return file_sha256(default_model_path())
+
+
+def fmu_model_sha256(fmu) -> str:
+    """sha256 of the model file an FMU was built from (its ``resources/*.toml``)."""
+    import hashlib
+    import zipfile
+    with zipfile.ZipFile(fmu) as z:
+        tomls = [n for n in z.namelist() if n.startswith("resources/") and n.endswith(".toml")
+                 and n.count("/") == 1]
+        if len(tomls) != 1:
+            raise ValueError(f"the FMU {fmu} holds {len(tomls)} model files in resources/, "
+                             "expected one (is it a UFCMT FMU built by `ufcmt fmu build`?)")
+        return hashlib.sha256(z.read(tomls[0])).hexdigest()
 
 
 def ufcmt_system_param(path: str) -> float:

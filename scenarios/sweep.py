@@ -7,6 +7,13 @@ case to a table (CSV or JSON lines) with :func:`mstmm.sweep.run_sweep`: local pr
 default, a Dask cluster with ``scheduler="ADDRESS"`` (dask.distributed), and an
 interrupted sweep resumes from its table (cases already in it are skipped).
 
+A case's key is the swept value *and every setting that changes its record*: the spindle
+speed, ``n_rev``, ``dt``, the engine, ``surface``, and the model the records come from
+(the sha256 of the FMU file with ``engine="fmu"``, of the model file with
+``engine="library"``). Running the same table again with other settings computes the
+cases anew (and appends them) instead of handing back the records of the old settings;
+each record carries its settings as columns.
+
 Parameters that can be swept: ``rpm`` (spindle speed), ``zeta`` (modal damping ratio,
 the FMU's ``zeta``), and the structural parameters the FMU exposes (``30.k_z``,
 ``44.k_z``); with ``engine="library"`` any structural parameter of the model file
@@ -38,7 +45,9 @@ def sweep_case(case: dict) -> dict:
     z = res.response.y["tip_rel_z"][m]
     a = res.response.y["tip_acc_z"][m]
     rec = {"case": case["case"], "param": param, "value": value, "rpm": rpm,
-           "engine": res.response.engine,
+           "engine": res.response.engine, "n_rev": int(case.get("n_rev", 3)),
+           "dt_s": float(case.get("dt", 1e-4)), "surface": bool(case.get("surface")),
+           "model_sha256": case.get("model_sha256", ""),
            "mode17_hz": float(res.response.modes_hz[holder - 1]),
            "peak1_hz": res.peaks_hz[0], "peak1_model_mode": res.modes[0]["model_mode"],
            "tip_rel_z_pv_in_cut_nm": float(np.ptp(z) * 1e9),
@@ -85,8 +94,22 @@ def run_scenario_sweep(param: str, values, table, *, engine="fmu", fmu=None, sur
     if engine == "fmu" and param not in ("rpm",) and param not in eng.PARAM_FMI:
         raise ValueError(f"the FMU exposes {sorted(eng.PARAM_FMI)} (and rpm); "
                          f"use --engine library for {param!r}")
-    cases = [{"case": f"{param}={v!r}", "param": param, "value": v, "engine": engine,
+    if int(n_rev) != n_rev or n_rev < 1:
+        raise ValueError(f"n_rev must be a whole number >= 1, got {n_rev!r}")
+    if engine == "fmu":
+        if fmu is None:
+            raise ValueError("engine 'fmu' needs the FMU path")
+        model_sha = eng.file_sha256(fmu)[:16]          # the FMU file: its model and build
+    else:
+        model_sha = eng.model_file_sha256()[:16]
+    surface = bool(surface)
+    settings = (f"rpm={float(rpm)!r} n_rev={int(n_rev)} dt={float(dt)!r} engine={engine} "
+                f"surface={surface} model={model_sha}")
+    cases = [{"case": f"{param}={v!r} " + (settings if param != "rpm" else
+                                           settings.replace(f"rpm={float(rpm)!r} ", "")),
+              "param": param, "value": v, "engine": engine,
               "fmu": None if fmu is None else str(Path(fmu).resolve()), "surface": surface,
-              "n_rev": n_rev, "dt": dt, "rpm": rpm} for v in values]
+              "n_rev": int(n_rev), "dt": float(dt), "rpm": float(rpm),
+              "model_sha256": model_sha} for v in values]
     return run_sweep(sweep_case, cases, table, key="case", workers=workers,
                      scheduler=scheduler, progress=progress, desc=f"sweep {param}")

@@ -24,6 +24,26 @@ def test_sweep_resumes_from_its_table_and_orders_the_records(tmp_path):
     assert len(read_table(table)) == 3
 
 
+def test_sweep_rerun_with_other_settings_does_not_return_the_old_records(tmp_path):
+    # the resume key holds every setting that changes a record (rpm, n_rev, dt, engine,
+    # surface, model), not only param=value
+    table = tmp_path / "k.csv"
+    kw = dict(engine="library", workers=1, progress=False)
+    first = run_scenario_sweep("30.k_z", [9.5e7], table, n_rev=1, rpm=360.0, **kw)
+    assert len(first.computed) == 1
+    for change in (dict(n_rev=1, rpm=280.0), dict(n_rev=2, rpm=360.0),
+                   dict(n_rev=1, rpm=360.0, dt=2e-4)):
+        again = run_scenario_sweep("30.k_z", [9.5e7], table, **change, **kw)
+        assert len(again.computed) == 1 and again.skipped == [], change
+        rec = again.records[0]
+        assert rec["rpm"] == change["rpm"] and rec["n_rev"] == change["n_rev"]
+        assert rec["dt_s"] == change.get("dt", 1e-4)
+        assert rec["tip_rel_z_pv_in_cut_nm"] != first.records[0]["tip_rel_z_pv_in_cut_nm"]
+    same = run_scenario_sweep("30.k_z", [9.5e7], table, n_rev=1, rpm=360.0, **kw)
+    assert same.computed == [] and same.records == first.records
+    assert len(read_table(table)) == 4
+
+
 def test_sweep_on_a_dask_cluster_equals_the_local_run(tmp_path):
     distributed = pytest.importorskip("dask.distributed")
     kw = dict(engine="library", n_rev=1, rpm=360.0, progress=False)
