@@ -10,7 +10,7 @@ fails by far more than the tolerance, which is round-off of the fit."""
 import numpy as np
 import pytest
 
-from crosscheck.timeresp import generalized_alpha_mode
+from crosscheck.stepchoice import generalized_alpha_mode
 
 
 def _exudyn_sdof(omega, zeta, h, rho, n=400):

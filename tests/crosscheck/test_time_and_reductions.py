@@ -55,8 +55,8 @@ def test_step_and_mesh_choice_on_the_cantilever():
     budget, every cheaper pair evaluated does not, and the frequency part falls with
     the mesh as the frequency errors do (h^2: about 4 per halving)."""
     from crosscheck.modal import convergence_study
-    from crosscheck.timeresp import _exudyn_runs, choose_channels, choose_settings, \
-        rayleigh_system
+    from crosscheck.stepchoice import choose_settings, exudyn_runs
+    from crosscheck.timeresp import choose_channels, rayleigh_system
     from mstmm.eigen import natural_frequencies
     from mstmm.response import modal_state_space
 
@@ -70,7 +70,7 @@ def test_step_and_mesh_choice_on_the_cantilever():
     ss = modal_state_space(rayleigh_system(system, beta), [f_in], [out],
                            fmax_hz=opts.fmax_modes_hz)
     pred = choose_settings(system, ss, f_in, g_in, out, opts,
-                           _exudyn_runs(system, modal, opts, study))
+                           exudyn_runs(system, modal, opts, study))
     chosen = (pred.beam_elements, pred.dt)
     assert not pred.note
     assert pred.total("cutting force") <= opts.prediction_budget
