@@ -60,7 +60,8 @@ STIFF_FACTOR = 1000.0          # "without isolation": pads 1000 x stiffer (modul
 def load_record(path):
     """Read a ground-acceleration CSV: time [s] and acceleration [m/s^2] columns.
 
-    Lines starting with ``#`` and one header line of non-numbers are skipped; the time
+    Lines starting with ``#`` and one header line (no field of it a number) are skipped;
+    a UTF-8 byte-order mark is ignored; the time
     must increase with a uniform step (to 1e-6 of it).
 
     Returns
@@ -74,29 +75,41 @@ def load_record(path):
         fewer than 16 samples, or a time column that is not uniformly increasing.
     """
     path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{path}: is a directory, not a ground-acceleration record (give the "
+                         "CSV file)")
     if not path.is_file():
         raise ValueError(f"{path}: no such ground-acceleration record")
+    raw = path.read_bytes()
+    if b"\0" in raw:
+        raise ValueError(f"{path}: binary file (NUL bytes), not a ground-acceleration CSV")
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as err:
+        raise ValueError(f"{path}: not a text file (byte {err.start} is not UTF-8); expected "
+                         "a CSV of time [s] and acceleration [m/s^2]") from None
     rows, header_seen = [], False
-    with open(path) as fh:
-        for no, line in enumerate(fh, start=1):
-            s = line.strip()
-            if not s or s.startswith("#"):
+    for no, line in enumerate(text.splitlines(), start=1):
+        s = line.strip()
+        if not s or s.startswith("#"):
+            continue
+        parts = [p.strip() for p in s.replace(";", ",").split(",")]
+        try:
+            vals = [float(p) for p in parts]
+        except ValueError:
+            # a header is a row of names: a first row with a number in it is a data row
+            # with a bad field, not a header
+            if not rows and not header_seen and not any(_is_number(p) for p in parts):
+                header_seen = True
                 continue
-            parts = [p.strip() for p in s.replace(";", ",").split(",")]
-            try:
-                vals = [float(p) for p in parts]
-            except ValueError:
-                if not rows and not header_seen:
-                    header_seen = True
-                    continue
-                raise ValueError(f"{path}:{no}: not a number in {s!r}; expected two columns "
-                                 "'time_s,acc_m_s2'") from None
-            if len(vals) != 2:
-                raise ValueError(f"{path}:{no}: {len(vals)} columns; expected two "
-                                 "(time [s], acceleration [m/s^2])")
-            if not all(np.isfinite(vals)):
-                raise ValueError(f"{path}:{no}: value is not finite: {s!r}")
-            rows.append(vals)
+            raise ValueError(f"{path}:{no}: not a number in {s!r}; expected two columns "
+                             "'time_s,acc_m_s2'") from None
+        if len(vals) != 2:
+            raise ValueError(f"{path}:{no}: {len(vals)} columns; expected two "
+                             "(time [s], acceleration [m/s^2])")
+        if not all(np.isfinite(vals)):
+            raise ValueError(f"{path}:{no}: value is not finite: {s!r}")
+        rows.append(vals)
     if len(rows) < 16:
         raise ValueError(f"{path}: {len(rows)} samples; a PSD needs at least 16")
     t, a = np.array(rows).T
@@ -107,6 +120,39 @@ def load_record(path):
     if np.max(np.abs(dt - dt.mean())) > 1e-6 * dt.mean():
         raise ValueError(f"{path}: time step is not uniform ({dt.min():.6g} to {dt.max():.6g} s)")
     return t, a
+
+
+def _is_number(field: str) -> bool:
+    try:
+        float(field)
+    except ValueError:
+        return False
+    return True
+
+
+def check_record(t, a, name="record", band_hz=ref.AMBIENT_BAND_HZ, segment_s=4.0):
+    """Refuse a record that cannot give the PSD over the synthesis band ``band_hz``.
+
+    * its Nyquist frequency ``fs / 2`` must reach the band's top (150 Hz: ``fs >= 300 Hz``);
+      above it Welch has no estimate and :func:`synthesize` would hold the last value;
+    * its Welch segment (``segment_s`` or the whole record, :func:`welch_psd`) must hold
+      two periods of the band's bottom (1 Hz: at least 2 s), so that the bin spacing is
+      at most half of it and the band's bottom is not read from the mean's (DC) bin.
+
+    Raises ``ValueError`` naming ``name`` and the figures.
+    """
+    fl, fu = band_hz
+    dt = float(t[1] - t[0])
+    fs = 1.0 / dt
+    if fs / 2 < fu * (1 - 1e-9):
+        raise ValueError(f"{name}: sample rate {fs:.6g} Hz; its Nyquist frequency "
+                         f"{fs / 2:.6g} Hz is below the top of the synthesis band "
+                         f"({fu:g} Hz): a record sampled at {2 * fu:g} Hz or more is needed")
+    seg = min(len(a), int(round(segment_s * fs))) * dt
+    if seg < 2.0 / fl * (1 - 1e-9):
+        raise ValueError(f"{name}: {len(a) * dt:.6g} s long; the PSD's bottom ({fl:g} Hz) "
+                         f"needs a Welch segment of at least {2.0 / fl:g} s (bin spacing "
+                         f"<= {fl / 2:g} Hz)")
 
 
 def welch_psd(t, a, segment_s=4.0):
@@ -226,6 +272,8 @@ def run_ambient(record=None, *, duration=12.0, settle_s=2.0, dt=5e-4, n_terms=15
     1/(zeta w) = 0.8 s)."""
     t_rec, a_rec = load_record(record or DEFAULT_RECORD) if not isinstance(record, tuple) \
         else record
+    check_record(t_rec, a_rec, str(record or DEFAULT_RECORD) if not isinstance(record, tuple)
+                 else "record")
     f, S = welch_psd(t_rec, a_rec)
     n = int(round(duration / dt)) + 1
     t = np.arange(n) * dt

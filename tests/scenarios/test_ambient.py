@@ -49,12 +49,54 @@ def test_trigonometric_series_has_the_psd_variance():
     ("".join(f"{t},0\n" for t in np.r_[np.arange(10) * 0.1, 1.5 + np.arange(10) * 0.1]),
      "not uniform"),
     ("0,nan\n" * 20, "not finite"),
+    # a first row with one bad field is a data row, not a header: refused with its line
+    ("0,1x\n" + "".join(f"{i * 0.002},0\n" for i in range(1, 2000)), "bad.csv:1: not a number"),
+    (b"\x89PNG\r\n\x1a\n\0\0\0\rIHDR", "bad.csv: binary file"),
+    (b"time,acc\n0,1\n0.1,\xe9\n", "bad.csv: not a text file"),
 ])
 def test_malformed_record_is_refused_clearly(tmp_path, content, message):
     p = tmp_path / "bad.csv"
-    p.write_text(content)
+    p.write_bytes(content if isinstance(content, bytes) else content.encode())
     with pytest.raises(ValueError, match=message):
         load_record(p)
+
+
+def test_a_directory_is_refused_clearly(tmp_path):
+    d = tmp_path / "rec.csv"
+    d.mkdir()
+    with pytest.raises(ValueError, match="rec.csv: is a directory"):
+        load_record(d)
+
+
+def _write(path, fs, duration):
+    t = np.arange(int(round(duration * fs))) / fs
+    path.write_text("time_s,acc\n" + "".join(f"{float(x)!r},{1e-3 * np.sin(2 * np.pi * 7 * x):.6e}\n"
+                                              for x in t))
+    return path
+
+
+@pytest.mark.parametrize("fs, duration, message", [
+    (100.0, 30.0, "Nyquist frequency 50 Hz is below the top of the synthesis band"),
+    (299.0, 30.0, "below the top of the synthesis band"),
+    (500.0, 0.4, "0.4 s long; the PSD's bottom"),
+    (500.0, 1.9, "1.9 s long"),
+])
+def test_record_that_cannot_give_the_band_is_refused(tmp_path, fs, duration, message):
+    # fs < 300 Hz cannot give the PSD up to 150 Hz, a record under 2 s (Welch bins > 0.5 Hz)
+    # not at 1 Hz: refused instead of inventing the band (the run stops before simulating)
+    p = _write(tmp_path / "rec.csv", fs, duration)
+    with pytest.raises(ValueError, match=message):
+        run_ambient(p, duration=1.0, engine="library")
+    run_ambient(_write(tmp_path / "ok.csv", 300.0, 2.0), duration=0.01, settle_s=0.0,
+                engine="library")                 # the limits themselves are accepted
+
+
+def test_cli_refuses_a_record_sampled_too_slowly(tmp_path):
+    p = _write(tmp_path / "slow.csv", 100.0, 30.0)
+    r = subprocess.run([sys.executable, "-m", "mstmm.cli", "scenario", "ambient", "--engine",
+                        "library", "--record", str(p), "--out", str(tmp_path), "--json"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2 and "slow.csv: sample rate 100 Hz" in r.stderr and r.stdout == ""
 
 
 def test_isolation_lowers_the_tool_tip_rms(scenario_fmu, tmp_path):
