@@ -85,25 +85,37 @@ def study_overhead():
           f"(preload, per-case modal analysis, rainflow DELs) {(total - sim) / n:.3f} s")
 
 
+def _cpu_s():
+    import resource
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
 def dask_speedup(n_cases: int, t_end: float):
     from dask.distributed import Client, LocalCluster
     from miner.studies import run_cases, study_cases
     from mstmm.sweep import run_sweep
     cases = study_cases(1, n_cases)
     func = functools.partial(run_cases, t_end=t_end)
-    times = {}
+    times, cpu = {}, {}
     for nw in (1, 2):
         with tempfile.TemporaryDirectory() as d, \
                 LocalCluster(n_workers=nw, threads_per_worker=1, processes=True,
                              dashboard_address=None) as cl, Client(cl) as client:
             client.run(lambda: __import__("miner.model").model.generated_model() and None)
+            c0 = client.run(_cpu_s)
             t0 = time.perf_counter()
             run_sweep(func, cases, Path(d) / "t.csv", scheduler=client, batch=max(1, n_cases // 4),
                       progress=False)
             times[nw] = time.perf_counter() - t0
+            c1 = client.run(_cpu_s)
+            cpu[nw] = sorted(c1[w] - c0[w] for w in c1)
     print(f"\n# Dask LocalCluster, {n_cases} cases of study 1, {t_end:g} s simulated each, "
-          f"batch {max(1, n_cases // 4)}")
-    print(f"1 worker {times[1]:.1f} s, 2 workers {times[2]:.1f} s, speed-up {times[1] / times[2]:.2f}")
+          f"batch {max(1, n_cases // 4)} (4 tasks)")
+    print(f"1 worker {times[1]:.1f} s, 2 workers {times[2]:.1f} s, speed-up {times[1] / times[2]:.2f}; "
+          f"CPU per worker {', '.join(f'{x:.1f}' for x in cpu[1])} s vs "
+          f"{', '.join(f'{x:.1f}' for x in cpu[2])} s (load average now "
+          f"{os.getloadavg()[0]:.2f})")
 
 
 def full_study():
