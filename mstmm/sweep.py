@@ -7,7 +7,9 @@ scalars) per case to a table file as soon as it is computed:
 * ``*.csv`` (header written with the first record; every later record must have the
   same columns) or ``*.jsonl`` / ``*.json`` (JSON lines, one object per line);
 * cases whose key is already in the table are skipped, so an interrupted sweep resumes
-  where it stopped and a finished one costs nothing to rerun;
+  where it stopped and a finished one costs nothing to rerun (the resume tests kill a
+  run after its first batch with the environment variable ``MSTMM_SWEEP_KILL_AFTER=N``:
+  SIGKILL right after the N-th batch is on disk);
 * local processes by default (``concurrent.futures.ProcessPoolExecutor`` with
   ``workers`` processes; ``workers=1`` runs in this process), or a Dask cluster with
   ``scheduler="ADDRESS"`` (or a ``dask.distributed.Client``); dask is imported only then,
@@ -35,6 +37,8 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
+import signal
 import sys
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -239,6 +243,9 @@ def run_sweep(func: Callable, cases: Sequence[dict], table: str | Path, *, key: 
     bar = tqdm(total=len(cases), initial=len(skipped), desc=desc or table.stem, file=sys.stderr,
                disable=not progress, unit="case", dynamic_ncols=True)
 
+    kill_after = int(os.environ.get("MSTMM_SWEEP_KILL_AFTER", "0") or 0)
+    accepted = [0]
+
     def accept(chunk, recs):
         if len(recs) != len(chunk):
             raise ValueError(f"case function returned {len(recs)} records for {len(chunk)} cases")
@@ -248,6 +255,11 @@ def run_sweep(func: Callable, cases: Sequence[dict], table: str | Path, *, key: 
             by_key[str(c[key])] = r
             computed.append(c[key])
         bar.update(len(chunk))
+        accepted[0] += 1
+        if kill_after and accepted[0] >= kill_after:
+            # fault injection for the resume tests: die as a killed run dies (SIGKILL,
+            # no clean-up) right after this batch's records are on disk
+            os.kill(os.getpid(), signal.SIGKILL)
 
     def fail(chunk, err):
         bar.close()

@@ -2,14 +2,18 @@
 study through the sweep runner, including a resume after an interruption").
 
 The study runs as ``ufcmt miner study`` in a subprocess that is killed (SIGKILL, no
-clean-up) as soon as the first batch's records are in the table; the rerun must compute
-only the missing cases, and the final table must equal an uninterrupted run's.
+clean-up) right after its first batch's records are in the table: the sweep runner's
+fault injection ``MSTMM_SWEEP_KILL_AFTER=1`` kills it there, deterministically (an
+earlier version polled the table from the test and could miss the moment on a loaded
+machine).  The rerun must compute only the missing cases, and the final table must equal
+an uninterrupted run's.
 """
 
 import json
+import os
+import signal
 import subprocess
 import sys
-import time
 
 from miner.studies import run_study
 from mstmm.sweep import read_table
@@ -31,19 +35,11 @@ def _comparable(rec):
 def test_killed_study_resumes_and_equals_an_uninterrupted_run(tmp_path):
     out = tmp_path / "killed"
     table = out / "study1.csv"
-    proc = subprocess.Popen(_cmd(out), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
-        while proc.poll() is None:           # each batch takes ~1 s; polled every 10 ms
-            if table.exists() and len(read_table(table)) >= BATCH:
-                proc.kill()
-                break
-            time.sleep(0.01)
-    finally:
-        proc.kill()
-        proc.wait()
+    killed = subprocess.run(_cmd(out), capture_output=True,
+                            env={**os.environ, "MSTMM_SWEEP_KILL_AFTER": "1"})
+    assert killed.returncode == -signal.SIGKILL, killed.stderr.decode()[-2000:]
     first = read_table(table)
-    assert BATCH <= len(first) < N_CASES, "the study was not interrupted mid-way"
-    assert len(first) % BATCH == 0              # whole batches only
+    assert len(first) == BATCH, "the study was not interrupted after its first batch"
     done = [r["case"] for r in first]
 
     rerun = subprocess.run(_cmd(out), capture_output=True, text=True, check=True)
