@@ -186,7 +186,22 @@ def _cmd(args):
                         format="%(levelname)s %(name)s: %(message)s")
     args.out = Path(args.out)
     args.out.mkdir(parents=True, exist_ok=True)
-    return COMMANDS[args.name](args)
+    try:
+        _check_settings(args)
+        return COMMANDS[args.name](args)
+    except ValueError as err:            # a setting or input the scenario cannot use
+        print(f"ufcmt scenario {args.name}: {err}", file=sys.stderr)
+        return 2
+
+
+def _check_settings(args):
+    """Refuse, before anything runs, the settings no scenario can use."""
+    from scenarios.force import CuttingConditions, revolution_step
+    if args.name in ("cutting", "surface", "improvement", "sweep", "all"):
+        for rpm in args.rpm or [280.0]:
+            revolution_step(CuttingConditions(rpm=rpm), args.dt, args.n_rev)
+    if args.name in ("surface", "improvement") and args.positions < 1:
+        raise ValueError(f"--positions must be >= 1, got {args.positions}")
 
 
 COMMANDS = {"cutting": _cmd_cutting, "surface": _cmd_surface,

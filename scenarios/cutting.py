@@ -29,7 +29,8 @@ from scipy.signal import find_peaks
 
 from scenarios import engine as eng
 from scenarios import reference as ref
-from scenarios.force import CuttingConditions, ForceModel, engagement_half_angle, pulse_train
+from scenarios.force import (CuttingConditions, ForceModel, engagement_half_angle,
+                             held_pulse_train, revolution_step)
 
 __all__ = ["CuttingResult", "run_cutting", "dominant_peaks", "local_maxima", "assign_modes",
            "amplitude_spectrum", "write_outputs"]
@@ -242,7 +243,10 @@ def run_cutting(rpm: float = 280.0, *, n_rev: int = 4, dt: float = 1e-4,
         to e^-1 within 1/(zeta w) <= 0.08 s, under half a revolution at 360 rpm).
     dt : float  [s]
         Communication step (1e-4 s: 10 kHz, five samples per period of the highest
-        retained mode, exact ZOH).
+        retained mode, exact ZOH), rounded to a whole number of steps per revolution
+        (:func:`scenarios.force.revolution_step`; the step used is ``info["dt_s"]``).
+        The force held over each step is the exact pulse's mean over it
+        (:func:`scenarios.force.held_pulse_train`).
     engine : {"fmu", "library"}
     fmu : path, optional   FMU file (engine "fmu")
     params : dict, optional   e.g. ``{"30.k_z": 1.2e8}``
@@ -255,22 +259,25 @@ def run_cutting(rpm: float = 280.0, *, n_rev: int = 4, dt: float = 1e-4,
     """
     cond = CuttingConditions(rpm=rpm)
     T = cond.period
-    n = int(round(n_rev * T / dt)) + 1
+    dt_requested = dt
+    per, dt = revolution_step(cond, dt, n_rev, BAND_HZ[1])
+    n = n_rev * per + 1
     t = np.arange(n) * dt
-    F, theta = pulse_train(t, cond, force_model, x0=x0)
+    F, _ = held_pulse_train(n, dt, cond, force_model, x0=x0)
     resp = eng.run(dt, {"Fx": F[:, 0], "Fy": F[:, 1], "Fz": F[:, 2]},
                    ["tip_rel_x", "tip_rel_y", "tip_rel_z", "tip_acc_z"], engine=engine,
                    fmu=fmu, params=params, progress=progress, desc=f"cutting {rpm:g} rpm")
     th_e = engagement_half_angle(cond, x0)
     mid = (n_rev - 1 + 0.5) * T
     window = (mid - th_e / cond.omega, mid + th_e / cond.omega)
-    last = t > t[-1] - T + 0.5 * dt
+    last = np.arange(n) > n - 1 - per                 # the last revolution: per samples
     freq, acc = amplitude_spectrum(resp.y["tip_acc_z"][last], dt)
     _, disp = amplitude_spectrum(resp.y["tip_rel_z"][last], dt)
     fc, ft = force_model.forces(cond)
     peaks, modes = dominant_peaks(freq, acc, params=params, force_dir=(0.0, fc, ft))
     return CuttingResult(cond, force_model, resp, F, window, freq, acc, disp, peaks, modes,
-                         {"n_rev": n_rev, "dt_s": dt, "params": dict(params or {}),
+                         {"n_rev": n_rev, "dt_s": dt, "dt_requested_s": dt_requested,
+                          "steps_per_rev": per, "params": dict(params or {}),
                           "spectrum_resolution_hz": float(freq[1] - freq[0]),
                           "strongest_local_maxima_hz": local_maxima(freq, acc)[:3]})
 

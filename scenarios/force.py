@@ -47,7 +47,8 @@ import numpy as np
 
 from scenarios import reference as ref
 
-__all__ = ["ForceModel", "CuttingConditions", "engagement_half_angle", "pulse_train"]
+__all__ = ["ForceModel", "CuttingConditions", "engagement_half_angle", "pulse_train",
+           "held_pulse_train", "revolution_step"]
 
 
 @dataclass(frozen=True)
@@ -188,3 +189,91 @@ def pulse_train(t, cond: CuttingConditions, model: ForceModel = ForceModel(), *,
     F[:, 1] = np.where(inside, fc * np.cos(theta), 0.0)
     F[:, 2] = np.where(inside, ft, 0.0)
     return F, np.where(inside, theta, np.nan)
+
+
+def held_pulse_train(n: int, dt: float, cond: CuttingConditions,
+                     model: ForceModel = ForceModel(), *, x0: float = 0.0, phase: float = 0.5):
+    """The exact pulse train held over each step: its mean over ``[k dt, (k + 1) dt)``.
+
+    The engines hold input ``k`` over the step that starts at ``t_k = k dt`` (zero-order
+    hold); sampling :func:`pulse_train` at ``t_k`` would snap each pulse's edges to the
+    grid, so that its length jitters by a step between revolutions when ``T / dt`` is not
+    a whole number (360 rpm at 1e-4 s: 1666.7 steps). The mean over the step is the ZOH
+    of the exact pulse: a step the tool enters or leaves the workpiece in carries the
+    fraction of the step the tool is in the cut, and every step the exact impulse
+    ``int F dt`` of the force over it (area-preserving), with the ``cos``/``sin``
+    variation along the arc integrated in closed form.
+
+    Parameters
+    ----------
+    n : int   number of steps
+    dt : float  [s]
+    cond, model, x0, phase : as :func:`pulse_train`
+
+    Returns
+    -------
+    F : ndarray, shape (n, 3)  [N]   ``Fx Fy Fz`` held over each step
+    fraction : ndarray, shape (n,)   fraction of each step the tool is in the cut
+    """
+    T, w = cond.period, cond.omega
+    th_e = engagement_half_angle(cond, x0)
+    fc0, ft0 = model.forces(cond, 0.0)
+    t0 = np.arange(n) * dt
+    t1 = t0 + dt
+    F = np.zeros((n, 3))
+    frac = np.zeros(n)
+    if th_e == 0.0:
+        return F, frac
+    half = th_e / w                                   # half the cut's duration [s]
+    # a step is shorter than the gap between two cuts, so it meets at most two pulses
+    # (dt < T - 2 half); take the pulses centred nearest its start and its end
+    for tref in (t0, t1):
+        kp = np.round(tref / T - phase)
+        tc = (kp + phase) * T                         # pulse middle [s]
+        if tref is t1:                                # the same pulse as for t0: counted once
+            kp0 = np.round(t0 / T - phase)
+            same = kp == kp0
+        else:
+            same = np.zeros(n, bool)
+        a = np.maximum(t0, tc - half)
+        b = np.minimum(t1, tc + half)
+        on = (b > a) & ~same
+        # theta = -w (t - tc): theta runs from th_a down to th_b over [a, b]
+        th_a, th_b = -w * (a[on] - tc[on]), -w * (b[on] - tc[on])
+        # int F dt = (1/w) int_{th_b}^{th_a} F(theta) dtheta
+        i_cos = np.sin(th_a) - np.sin(th_b)                                   # int cos
+        i_cos2 = (th_a - th_b) / 2 + (np.sin(2 * th_a) - np.sin(2 * th_b)) / 4  # int cos^2
+        i_sincos = (np.sin(th_a) ** 2 - np.sin(th_b) ** 2) / 2                 # int sin cos
+        F[on, 0] += -fc0 * i_sincos / w / dt
+        F[on, 1] += fc0 * i_cos2 / w / dt
+        F[on, 2] += ft0 * i_cos / w / dt
+        frac[on] += (b[on] - a[on]) / dt
+    return F, frac
+
+
+def revolution_step(cond: CuttingConditions, dt: float, n_rev: int = 1,
+                    f_max_hz: float = 1200.0):
+    """Steps per revolution and the step [s]: ``dt`` rounded so that a revolution is a
+    whole number of steps, ``T / round(T / dt)`` (a change of at most half a step per
+    revolution: 3e-4 of ``dt`` at 1e-4 s and 200-360 rpm).
+
+    With a whole number of steps per revolution every revolution is sampled at the same
+    phases: the one-revolution spectrum is exactly one period (its lines on bins), and
+    the last revolution minus the previous one at the same samples measures what is left
+    of the start-up transient (``settling_m``) instead of a fraction of a step's motion.
+
+    Raises ``ValueError`` for ``n_rev`` < 1 or not whole, a non-positive ``dt``, or a
+    ``dt`` whose Nyquist frequency ``1 / (2 dt)`` is below ``f_max_hz`` (the band of the
+    dominant frequencies, 100-1200 Hz: ``dt <= 1 / 2400 s``).
+    """
+    if isinstance(n_rev, bool) or int(n_rev) != n_rev or n_rev < 1:
+        raise ValueError(f"n_rev must be a whole number >= 1 (revolutions simulated; the "
+                         f"last is analysed), got {n_rev!r}")
+    if not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be finite and > 0, got {dt!r}")
+    if 1.0 / (2.0 * dt) < f_max_hz:
+        raise ValueError(f"dt = {dt:g} s cannot resolve the {f_max_hz:g} Hz top of the "
+                         f"dominant-frequency band (Nyquist {1 / (2 * dt):g} Hz); use dt <= "
+                         f"{1 / (2 * f_max_hz):.4g} s (default 1e-4 s)")
+    steps = max(1, int(round(cond.period / dt)))
+    return steps, cond.period / steps

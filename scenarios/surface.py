@@ -51,7 +51,8 @@ import numpy as np
 
 from scenarios import engine as eng
 from scenarios import reference as ref
-from scenarios.force import CuttingConditions, ForceModel, engagement_half_angle, pulse_train
+from scenarios.force import (CuttingConditions, ForceModel, engagement_half_angle,
+                             held_pulse_train, revolution_step)
 
 __all__ = ["tangential_speed_mm_s", "time_frequency_hz", "spatial_frequency_per_mm",
            "PassResponses", "simulate_passes", "height_map", "psd1_filter", "SurfaceResult",
@@ -101,19 +102,24 @@ class PassResponses:
 def simulate_passes(cond: CuttingConditions, x0s, *, n_rev=4, dt=1e-4, engine="fmu",
                     fmu=None, params=None, force_model: ForceModel = ForceModel(),
                     progress=False) -> PassResponses:
-    """One run: ``n_rev`` revolutions of the pulse train of each chord ``x0`` in turn."""
+    """One run: ``n_rev`` revolutions of the pulse train of each chord ``x0`` in turn.
+
+    ``dt`` is rounded to a whole number of steps per revolution
+    (:func:`scenarios.force.revolution_step`) and the force held over each step is the
+    exact pulse's mean over it (:func:`scenarios.force.held_pulse_train`), so every
+    revolution of a chord gets the same input and ``settling`` (last minus previous
+    revolution at the same samples) is what is left of the start-up transient."""
     T = cond.period
-    n_seg = int(round(n_rev * T / dt))
+    per, dt = revolution_step(cond, dt, n_rev, TIME_BAND_HZ[1])
+    n_seg = n_rev * per
     x0s = np.asarray(x0s, float)
-    t_seg = np.arange(n_seg) * dt
-    F = np.vstack([pulse_train(t_seg, cond, force_model, x0=x0)[0] for x0 in x0s])
+    F = np.vstack([held_pulse_train(n_seg, dt, cond, force_model, x0=x0)[0] for x0 in x0s])
     F = np.vstack([F, np.zeros((1, 3))])
     resp = eng.run(dt, {"Fx": F[:, 0], "Fy": F[:, 1], "Fz": F[:, 2]}, ["tip_rel_z"],
                    engine=engine, fmu=fmu, params=params, progress=progress,
                    desc=f"surface {cond.rpm:g} rpm")
     z_all = resp.y["tip_rel_z"]
     thetas, zs, settle = [], [], []
-    per = int(round(T / dt))
     for j, x0 in enumerate(x0s):
         th_e = engagement_half_angle(cond, x0)
         # the last revolution of segment j: its pulse is centred at (n_rev - 1/2) T

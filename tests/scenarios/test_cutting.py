@@ -10,7 +10,9 @@ import pytest
 from scenarios import reference as ref
 from scenarios.cutting import run_cutting, write_outputs
 from scenarios.engine import model_to_table3_mode, table3_to_model_mode
-from scenarios.force import CuttingConditions, ForceModel, engagement_half_angle, pulse_train
+from scenarios.force import (CuttingConditions, ForceModel, engagement_half_angle,
+                             held_pulse_train, pulse_train, revolution_step)
+from scenarios.surface import simulate_passes
 
 
 def test_force_model_is_specific_energy_times_chip_section():
@@ -46,6 +48,70 @@ def test_tool_is_in_the_workpiece_about_the_papers_0_01_s():
     on = F[:, 2] > 0
     assert np.count_nonzero(np.diff(on.astype(int)) == 1) == 3
     assert np.count_nonzero(on) * dt / 3 == pytest.approx(t_cut, abs=2 * dt)
+
+
+def test_held_pulse_is_the_exact_pulse_averaged_over_each_step():
+    # 360 rpm at 1e-4 s: 1666.67 steps per revolution, so edges fall anywhere in a step
+    c, m = CuttingConditions(rpm=360.0), ForceModel()
+    dt, n = 1e-4, 7000
+    F, frac = held_pulse_train(n, dt, c, m)
+    # the impulse of every revolution is the closed form int F dt over the cut:
+    # Fz: ft (2 sin th_e) / w, Fy: fc (th_e + sin(2 th_e) / 2) / w, Fx: 0 (odd in theta)
+    fc, ft = m.forces(c)
+    th, w = engagement_half_angle(c), c.omega
+    edges = np.round(np.arange(5) * c.period / dt).astype(int)
+    for a, b in zip(edges[:-1], edges[1:]):            # steps of revolution k (gaps between)
+        imp = F[a:b].sum(0) * dt
+        assert imp[2] == pytest.approx(ft * 2 * np.sin(th) / w, rel=1e-12)
+        assert imp[1] == pytest.approx(fc * (th + np.sin(2 * th) / 2) / w, rel=1e-12)
+        assert abs(imp[0]) <= 1e-12 * imp[1]
+        assert frac[a:b].sum() * dt == pytest.approx(2 * th / w, rel=1e-12)   # exact length
+    # against a fine midpoint average of the sampled pulse: its edge steps are off by at
+    # most one fine sample's share, F_max / 400
+    mf = 400
+    tf = (np.arange(n * mf) + 0.5) * dt / mf
+    ref_F = pulse_train(tf, c, m)[0].reshape(n, mf, 3).mean(1)
+    assert np.max(np.abs(F - ref_F)) <= 1.01 * fc / mf
+    # a step wholly in the cut holds the force's mean over it: at the pulse middle
+    # Fy = fc cos^2(theta), |theta| <= w dt, so within (w dt)^2 = 1.4e-5 of fc
+    mid = int(0.5 * c.period / dt)
+    assert F[mid, 1] == pytest.approx(fc, rel=(w * dt) ** 2) and F[mid, 1] < fc
+    assert frac[mid] == pytest.approx(1.0, abs=1e-12)               # round-off of t / dt
+
+
+def test_pulse_is_exact_so_the_360rpm_peaks_do_not_depend_on_n_rev():
+    # snapping the edges to the grid made the 360 rpm holder peak flip between 959.8 and
+    # 1007.8 Hz with n_rev; now every revolution is a whole number of steps of the same
+    # exact held pulse: the same peaks for every n_rev, and the holder peak within one
+    # spectral bin of the run at a five times finer step
+    runs = [run_cutting(360.0, n_rev=k, dt=1e-4, engine="library") for k in (2, 3)]
+    assert runs[0].peaks_hz == runs[1].peaks_hz
+    fine = run_cutting(360.0, n_rev=2, dt=2e-5, engine="library")
+    assert abs(runs[0].peaks_hz[0] - fine.peaks_hz[0]) <= runs[0].info["spectrum_resolution_hz"]
+    assert runs[0].info["steps_per_rev"] * runs[0].info["dt_s"] == pytest.approx(60 / 360.0,
+                                                                                rel=1e-14)
+
+
+def test_settling_measures_the_start_up_transient():
+    # the last revolution minus the previous one at the same samples: with a jittering
+    # pulse it was up to 1.2e-9 m (the jitter, not the transient); settled means below
+    # 1e-3 of the chord's peak-to-peak height in the cut
+    p = simulate_passes(CuttingConditions(rpm=360.0), [-0.04, 0.0, 0.045], n_rev=4,
+                        dt=1e-4, engine="library")
+    for s, z in zip(p.settling, p.z):
+        assert 0 <= s < 1e-3 * np.ptp(z)
+
+
+@pytest.mark.parametrize("kw, message", [
+    (dict(dt=0.005), "cannot resolve the 1200 Hz"),
+    (dict(dt=1 / 2300), "cannot resolve"),
+    (dict(n_rev=0), "n_rev must be a whole number >= 1"),
+    (dict(dt=-1e-4), "dt must be finite and > 0"),
+])
+def test_settings_that_cannot_give_the_band_are_refused(kw, message):
+    with pytest.raises(ValueError, match=message):
+        run_cutting(280.0, engine="library", **kw)
+    assert revolution_step(CuttingConditions(rpm=280.0), 1 / 2400)[0] > 0   # the limit
 
 
 @pytest.fixture(scope="module")
@@ -115,3 +181,15 @@ def test_cli_prints_one_json_document(tmp_path, scenario_fmu):
 def test_the_other_two_peaks_are_table3_modes_12_and_14(both_engines):
     res = both_engines[0]
     assert {12, 14} <= {m["table3_mode"] for m in res.modes}
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--dt", "0.005"], "cannot resolve the 1200 Hz"),
+    (["--n-rev", "0"], "n_rev must be a whole number >= 1"),
+])
+def test_cli_refuses_settings_that_cannot_give_the_band(tmp_path, extra, message):
+    # --dt 0.005 gave empty dominant frequencies with exit 0, --n-rev 0 an IndexError
+    p = subprocess.run([sys.executable, "-m", "mstmm.cli", "scenario", "cutting", "--engine",
+                        "library", "--out", str(tmp_path), "--json", *extra],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 2 and message in p.stderr and p.stdout == ""
