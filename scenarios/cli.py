@@ -59,13 +59,18 @@ def _cmd_surface(args):
     from scenarios.surface import run_surface, write_outputs
     fmu = _fmu(args)
     rpm = (args.rpm or [280.0])[0]
-    res = run_surface(rpm, n_positions=args.positions, n_rev=args.n_rev, dt=args.dt,
+    from scenarios.surface import DEFAULT_CHORDS
+    res = run_surface(rpm, n_positions=args.positions or DEFAULT_CHORDS, n_rev=args.n_rev,
+                      dt=args.dt,
                       grid=args.grid * 1e-3, engine=args.engine, fmu=fmu,
                       progress=not args.no_progress)
     doc = write_outputs(res, args.out)
     lines = [f"surface at {rpm:g} rpm ({doc['engine']}): PV in PSD1 {doc['pv_psd1_nm']:.2f} nm "
              f"(paper: {ref.PV_PSD1_MEASURED_NM} measured, {ref.PV_PSD1_SIMULATED_NM} "
-             f"simulated); inner 90 %: {doc['pv_psd1_inner90_nm']:.2f} nm"]
+             f"simulated); inner 90 %: {doc['pv_psd1_inner90_nm']:.2f} nm; "
+             f"{doc['n_positions']} chords"]
+    if doc["chords_note"]:
+        lines.append(f"  note: {doc['chords_note']}")
     for r, w in doc["time_frequencies_hz"].items():
         lines.append(f"  {r} rpm: periods {[round(p, 1) for p in doc['spatial_periods_mm'][r]]} mm"
                      f" -> {[round(f, 1) for f in w]} Hz (paper Table 2: "
@@ -92,7 +97,10 @@ def _cmd_improvement(args):
              f"-> {d['tip_rel_z_pv_in_cut_after_nm']:.2f} nm",
              f"  PV in PSD1: {d['pv_before_nm']:.2f} -> {d['pv_after_nm']:.2f} nm "
              f"({d['pv_change_pct']:+.1f} %; paper {ref.PV_PSD1_SIMULATED_NM} -> "
-             f"{ref.PV_PSD1_IMPROVED_NM} nm, {d['paper_pv_change_pct']:+.1f} %)"]
+             f"{ref.PV_PSD1_IMPROVED_NM} nm, {d['paper_pv_change_pct']:+.1f} %; "
+             f"{d['n_positions']} chords)"]
+    if d.get("chords_note"):
+        lines.append(f"  note: {d['chords_note']}")
     _emit(args, d, lines)
     return 0
 
@@ -171,7 +179,9 @@ def _cmd_all(args):
     lines = [f"wrote {d['report']} and {args.out / 'all.json'}",
              f"  cutting 280 rpm: {[round(f, 1) for f in d['cutting'][1]['dominant_frequencies_hz']]}"
              f" Hz (paper {list(d['cutting'][1]['paper_frequencies_hz'])})",
-             f"  surface PV {d['surface']['pv_psd1_nm']:.2f} nm (paper 67.44 / 78.95)",
+             f"  surface PV {d['surface']['pv_psd1_nm']:.2f} nm (paper 67.44 / 78.95; "
+             f"{d['surface']['n_positions']} chords"
+             + (", quick: not converged)" if d["quick"] else ")"),
              f"  improvement: mode 17 {d['improvement']['mode17_before_hz']:.1f} -> "
              f"{d['improvement']['mode17_after_hz']:.1f} Hz, PV {d['improvement']['pv_before_nm']:.2f}"
              f" -> {d['improvement']['pv_after_nm']:.2f} nm (paper 78.95 -> 70.09)",
@@ -200,7 +210,8 @@ def _check_settings(args):
     if args.name in ("cutting", "surface", "improvement", "sweep", "all"):
         for rpm in args.rpm or [280.0]:
             revolution_step(CuttingConditions(rpm=rpm), args.dt, args.n_rev)
-    if args.name in ("surface", "improvement") and args.positions < 1:
+    if args.name in ("surface", "improvement") and args.positions is not None \
+            and args.positions < 1:
         raise ValueError(f"--positions must be >= 1, got {args.positions}")
 
 
@@ -227,8 +238,9 @@ def register(subparsers):
     p.add_argument("--n-rev", type=int, default=4,
                    help="revolutions simulated from rest (the last is analysed; default 4)")
     p.add_argument("--dt", type=float, default=1e-4, help="communication step [s] (1e-4)")
-    p.add_argument("--positions", type=int, default=5,
-                   help="surface: chords simulated across the workpiece (default 5)")
+    p.add_argument("--positions", type=int, default=None,
+                   help="surface, improvement: chords simulated across the workpiece "
+                        "(default 33, from the convergence study in docs/scenarios.md)")
     p.add_argument("--grid", type=float, default=0.25,
                    help="surface: height-map spacing [mm] (default 0.25)")
     p.add_argument("--k-before", type=float, default=9.5e7,
@@ -251,7 +263,7 @@ def register(subparsers):
     p.add_argument("--workers", type=int, help="sweep: local processes (default: CPUs)")
     p.add_argument("--surface", action="store_true", help="sweep: also the PSD1 PV per case")
     p.add_argument("--quick", action="store_true",
-                   help="all: the small documented subset (3 chords, 2 revolutions, 0.5 mm "
-                        "grid, 3 s ambient)")
+                   help="all: the small documented subset (3 chords, not converged; 2 "
+                        "revolutions, 0.5 mm grid, 3 s ambient)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd)

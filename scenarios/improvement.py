@@ -26,7 +26,7 @@ import numpy as np
 from scenarios import engine as eng
 from scenarios import reference as ref
 from scenarios.cutting import run_cutting
-from scenarios.surface import run_surface
+from scenarios.surface import DEFAULT_CHORDS, chords_note, run_surface
 
 __all__ = ["ImprovementResult", "run_improvement", "write_outputs"]
 
@@ -106,10 +106,11 @@ class ImprovementResult:
 
 
 def run_improvement(rpm: float = 280.0, *, k_before=ref.HINGE30_KZ_N_M,
-                    k_after=ref.HINGE30_KZ_IMPROVED_N_M, n_positions=5, n_rev=4, dt=1e-4,
+                    k_after=ref.HINGE30_KZ_IMPROVED_N_M, n_positions=None, n_rev=4, dt=1e-4,
                     grid=0.25e-3, engine="fmu", fmu=None, progress=False) -> ImprovementResult:
     """Cutting response and surface with hinge 30's ``k_z`` at ``k_before`` and ``k_after``
     [N/m]; other arguments as :func:`scenarios.surface.run_surface`."""
+    n_positions = DEFAULT_CHORDS if n_positions is None else n_positions
     holder = eng.table3_to_model_mode(17)
     cut, surf = [], []
     for k in (k_before, k_after):
@@ -120,7 +121,8 @@ def run_improvement(rpm: float = 280.0, *, k_before=ref.HINGE30_KZ_N_M,
                                 dt=dt, grid=grid, engine=engine, fmu=fmu, params=params,
                                 progress=progress))
     return ImprovementResult(float(k_before), float(k_after), holder, tuple(cut), tuple(surf),
-                             {"n_positions": n_positions, "n_rev": n_rev, "dt_s": dt})
+                             {"n_positions": n_positions, "n_rev": n_rev, "dt_s": dt,
+                              "chords_note": chords_note(n_positions)})
 
 
 def write_outputs(res: ImprovementResult, out_dir) -> dict:

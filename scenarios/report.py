@@ -3,9 +3,10 @@
 The report (:class:`mstmm.report.Report`) puts our numbers beside the papers' in every
 table, embeds each scenario's PNG, and lists the run's settings and the model's version
 (the model file and its SHA-256, the package version). ``quick=True`` is the documented
-small subset of the settings (three chords, two revolutions, a 0.5 mm grid, 3 s of
-ambient excitation) that the tests and a first look use; the default settings are those
-of the single-scenario commands.
+small subset of the settings (three chords, whose PV and improvement are not converged,
+as the report says; two revolutions, a 0.5 mm grid, 3 s of ambient excitation) that the
+tests and a first look use; the default settings are those of the single-scenario
+commands (33 chords, :data:`scenarios.surface.DEFAULT_CHORDS`).
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ def run_all(out_dir, *, engine="fmu", fmu=None, quick=False, progress=False) -> 
     if engine == "fmu":
         fmu = ensure_fmu(fmu, out)
     n_rev = 2 if quick else 4
-    npos = 3 if quick else 5
+    npos = surface.QUICK_CHORDS if quick else surface.DEFAULT_CHORDS
     grid = 0.5e-3 if quick else 0.25e-3
     docs = {}
     cut_docs = []
@@ -70,7 +71,9 @@ def run_all(out_dir, *, engine="fmu", fmu=None, quick=False, progress=False) -> 
     rep.setting("engine", engine + (f" ({fmu})" if fmu else ""))
     rep.setting("settings", "quick subset" if quick else "full")
     rep.setting("revolutions per run", n_rev)
-    rep.setting("surface chords / grid [mm]", f"{npos} / {grid * 1e3:g}")
+    rep.setting("surface chords / grid [mm]", f"{npos} / {grid * 1e3:g}"
+                + (f" (quick: {surface.chords_note(npos)})" if surface.chords_note(npos) else
+                   " (converged default, docs/scenarios.md)"))
     rep.setting("communication step [s]", 1e-4)
     rep.setting("force model", json.dumps(docs["cutting"][1]["force_model"]))
     try:

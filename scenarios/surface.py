@@ -56,9 +56,29 @@ from scenarios.force import (CuttingConditions, ForceModel, engagement_half_angl
 
 __all__ = ["tangential_speed_mm_s", "time_frequency_hz", "spatial_frequency_per_mm",
            "PassResponses", "simulate_passes", "height_map", "psd1_filter", "SurfaceResult",
-           "run_surface", "characteristic_periods", "write_outputs", "gaussian_band", "inner_pv"]
+           "run_surface", "characteristic_periods", "write_outputs", "gaussian_band", "inner_pv",
+           "DEFAULT_CHORDS", "QUICK_CHORDS", "chords_note"]
 
 TIME_BAND_HZ = (100.0, 1200.0)
+# Chords simulated across the disc by default, from a convergence study (280 rpm, 4
+# revolutions, 0.25 mm grid, library engine; docs/scenarios.md "surface"): PV in PSD1
+# 3.86 / 3.92 / 4.19 / 4.37 / 4.49 / 4.54 / 4.49 / 4.61 / 4.54 nm and the hinge-30
+# improvement's PV change -18.6 / -16.5 / -12.2 / -11.8 / -10.8 / -9.7 / -9.9 / -9.8 / -8.8 %
+# with 3 / 5 / 9 / 13 / 17 / 25 / 33 / 49 / 65 chords: from 25 chords on the PV stays in
+# 4.49-4.61 nm (+-1.5 %) and the change in -8.8 to -9.9 % (+-0.6 points; the interpolation
+# between chords still moves the extremes that make a PV); 33 chords cost about 1 s with
+# the library.
+DEFAULT_CHORDS = 33
+QUICK_CHORDS = 3               # the quick subset: not converged (PV -16 %, change -19 %)
+
+
+def chords_note(n_positions: int) -> str:
+    """What the number of chords means for the PV (empty for the converged default)."""
+    if n_positions >= DEFAULT_CHORDS:
+        return ""
+    return (f"{n_positions} chords, fewer than the converged default {DEFAULT_CHORDS}: the PV "
+            "and its change are not converged (3 chords: PV 16 % low, the improvement's "
+            "change -18.6 % instead of -9.9 %; docs/scenarios.md)")
 
 
 # --- eq. 28 -----------------------------------------------------------------------------
@@ -328,7 +348,8 @@ class SurfaceResult:
         return eng.finish_figure(fig, path, show_plot)
 
 
-def run_surface(rpm: float = 280.0, *, table_rpms=ref.SPINDLE_SPEEDS_RPM, n_positions=5,
+def run_surface(rpm: float = 280.0, *, table_rpms=ref.SPINDLE_SPEEDS_RPM,
+                n_positions=DEFAULT_CHORDS,
                 n_rev=4, dt=1e-4, grid=0.25e-3, engine="fmu", fmu=None, params=None,
                 force_model: ForceModel = ForceModel(), progress=False) -> SurfaceResult:
     """Machined surface at ``rpm`` and the characteristic periods at ``table_rpms``.
@@ -337,7 +358,8 @@ def run_surface(rpm: float = 280.0, *, table_rpms=ref.SPINDLE_SPEEDS_RPM, n_posi
     ----------
     rpm : float  [1/min]   speed of the height map
     table_rpms : sequence of float   speeds of the Tables 1-2 analysis (central chord)
-    n_positions : int   chords simulated across the disc (odd: one through the centre)
+    n_positions : int   chords simulated across the disc (odd: one through the centre;
+        default :data:`DEFAULT_CHORDS`, from the convergence study stated there)
     n_rev : int   revolutions per chord (the last is used)
     dt : float  [s]
     grid : float  [m]   height-map spacing (<= 1.25 mm to resolve the 2.5 mm period)
@@ -363,7 +385,8 @@ def run_surface(rpm: float = 280.0, *, table_rpms=ref.SPINDLE_SPEEDS_RPM, n_posi
         periods[r] = characteristic_periods(p)
     return SurfaceResult(cond, passes, x, y, h, band, pv, periods,
                          {"pv_psd1_inner90_nm": pv_inner * 1e9,
-                          "n_positions": n_positions, "n_rev": n_rev, "dt_s": dt,
+                          "n_positions": n_positions, "chords_note": chords_note(n_positions),
+                          "n_rev": n_rev, "dt_s": dt,
                           "params": dict(params or {})})
 
 

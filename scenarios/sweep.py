@@ -30,6 +30,9 @@ from scenarios import engine as eng
 
 __all__ = ["sweep_case", "run_scenario_sweep"]
 
+SWEEP_CHORDS = 3      # --surface: a cheap PV per case, not converged (the default is 33
+                      # chords, scenarios.surface.DEFAULT_CHORDS): compare cases, not papers
+
 
 def sweep_case(case: dict) -> dict:
     """One case: ``{"case", "param", "value", "engine", "fmu", "surface", "n_rev", "dt"}``
@@ -52,10 +55,10 @@ def sweep_case(case: dict) -> dict:
            "peak1_hz": res.peaks_hz[0], "peak1_model_mode": res.modes[0]["model_mode"],
            "tip_rel_z_pv_in_cut_nm": float(np.ptp(z) * 1e9),
            "tip_acc_z_rms_in_cut_m_s2": float(np.sqrt(np.mean(a * a))),
-           "pv_psd1_nm": None}
+           "pv_psd1_nm": None, "pv_chords": SWEEP_CHORDS if case.get("surface") else 0}
     if case.get("surface"):
         from scenarios.surface import run_surface
-        s = run_surface(rpm, table_rpms=(rpm,), n_positions=3, n_rev=int(case.get("n_rev", 3)),
+        s = run_surface(rpm, table_rpms=(rpm,), n_positions=SWEEP_CHORDS, n_rev=int(case.get("n_rev", 3)),
                         dt=float(case.get("dt", 1e-4)), grid=0.5e-3, engine=case["engine"],
                         fmu=case.get("fmu"), params=params)
         rec["pv_psd1_nm"] = s.pv_psd1 * 1e9
@@ -74,7 +77,7 @@ def run_scenario_sweep(param: str, values, table, *, engine="fmu", fmu=None, sur
     table : path
     engine : {"fmu", "library"}
     fmu : path   the FMU (engine "fmu"; every worker opens it)
-    surface : bool   also the PSD1 PV (3 chords, 0.5 mm grid)
+    surface : bool   also the PSD1 PV (3 chords, not converged: ``SWEEP_CHORDS``; 0.5 mm grid)
     workers : int, optional   local processes (default: CPUs)
     scheduler : str, optional   Dask scheduler address (``tcp://host:8786``)
 

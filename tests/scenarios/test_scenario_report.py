@@ -31,6 +31,10 @@ def test_all_writes_every_scenario(all_run):
         assert (out / f).stat().st_size > 0, f
     assert doc["improvement"]["mode17_after_hz"] > doc["improvement"]["mode17_before_hz"]
     assert doc["ambient"]["rms_with_isolation"] < doc["ambient"]["rms_without_isolation"]
+    # --quick takes 3 chords: its surface and improvement say they are not converged
+    for name in ("surface", "improvement"):
+        assert doc[name]["n_positions"] == 3
+        assert "not converged" in doc[name]["chords_note"], name
 
 
 def test_report_in_the_browser(all_run):
@@ -63,6 +67,7 @@ def test_report_in_the_browser(all_run):
         assert page.locator("tr.pass, tr.fail").count() == 1
         assert page.locator("text=Settings and versions").count() == 1
         assert "sha256" in body
+        assert "not converged" in body            # the quick subset says so
         browser.close()
     finally:
         pw.stop()
