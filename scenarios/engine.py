@@ -235,6 +235,10 @@ def _run_fmu(fmu, dt, t, U, outputs, params, progress, desc):
     in_vr = [vr[n] for n in INPUTS]
     out_vr = [vr[o] for o in outputs]
     n_modes_vr = vr.get("n_modes")
+    # the FMU's Python slave puts its resources/ folder (its own copy of mstmm) on
+    # sys.path; restored afterwards, so that processes started later from this one (Dask
+    # workers, multiprocessing) import this project's mstmm, not that partial copy
+    saved_path = list(sys.path)
     slave = FMU2Slave(guid=md.guid, unzipDirectory=unzip,
                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName="scenario")
     slave.instantiate()
@@ -259,6 +263,7 @@ def _run_fmu(fmu, dt, t, U, outputs, params, progress, desc):
         slave.terminate()
     finally:
         slave.freeInstance()
+        sys.path[:] = saved_path
     y = {o: Y[:, i].copy() for i, o in enumerate(outputs)}
     return TimeResponse(t, y, "fmu", params, modes,
                         {"method": "FMU2Slave (FMPy) fixed-step co-simulation",

@@ -115,6 +115,26 @@ def test_isolation_lowers_the_tool_tip_rms(scenario_fmu, tmp_path):
         assert d[k] == pytest.approx(lib[k], rel=1e-6), k
 
 
+def test_the_excitation_is_the_vertical_ground_input():
+    # both configurations feed the synthesised series to ag_z (the model's isolation is
+    # vertical only): the responses are those of a direct run with ag_z, to round-off
+    from scenarios import engine as eng
+    res = run_ambient(duration=0.5, settle_s=0.0, engine="library")
+    t, x = res.excitation
+    dt = t[1] - t[0]
+    ref_with = eng.run(dt, {"ag_z": x}, ["tip_acc_z", "tip_rel_z"], engine="library")
+    k44 = eng.ufcmt_system_param("44.k_z")
+    ref_without = eng.run(dt, {"ag_z": x}, ["tip_acc_z", "tip_rel_z"], engine="library",
+                          params={"44.k_z": 1000.0 * k44})
+    for got, want in ((res.with_iso, ref_with), (res.without_iso, ref_without)):
+        for name in ("tip_acc_z", "tip_rel_z"):
+            np.testing.assert_array_equal(got.y[name], want.y[name])
+    # and ag_x gives a different answer (the test would notice a swapped input)
+    other = eng.run(dt, {"ag_x": x}, ["tip_acc_z"], engine="library")
+    assert np.max(np.abs(other.y["tip_acc_z"] - ref_with.y["tip_acc_z"])) > \
+        0.1 * np.max(np.abs(ref_with.y["tip_acc_z"]))
+
+
 def test_cli_reports_a_malformed_record(tmp_path):
     bad = tmp_path / "bad.csv"
     bad.write_text("t,a\n0,1\n1,oops\n")

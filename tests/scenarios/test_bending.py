@@ -1,5 +1,7 @@
 """Scenario ``bending``: the FDM of eq. 11-12 against the closed form of the same beam."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -27,6 +29,21 @@ def test_fdm_equals_the_closed_form_when_the_hub_edge_is_a_node(n):
     r, z = fdm_deflection(g, 280.0, n)
     np.testing.assert_allclose(z, closed_form(g, 280.0, r), rtol=0,
                                atol=n * 4e-16 * closed_form(g, 280.0))
+
+
+@pytest.mark.parametrize("n", [2, 7, 50])
+def test_eq12_start_with_curvature_at_the_centre(n):
+    # the hub's rigid part removed (its edge below the centre): a constant curvature
+    # kappa = M / EI from r = 0, where eq. 12's zero slope makes z_1 = kappa d^2 / 2 in
+    # eq. 11 at i = 0. The exact solution with z(0) = z'(0) = 0 is kappa r^2 / 2, a
+    # quadratic, which the central difference reproduces exactly: round-off only. A
+    # wrong start (z_1 = kappa d^2, or 0) is off by kappa d^2 / 2 at every node
+    g = dataclasses.replace(head_geometry(), r_hub=-1.0)
+    kappa = g.moment(360.0) / g.EI
+    r, z = fdm_deflection(g, 360.0, n)
+    exact = kappa * r ** 2 / 2
+    np.testing.assert_allclose(z, exact, rtol=0, atol=n * 4e-16 * exact[-1])
+    assert z[1] == pytest.approx(kappa * (r[1] ** 2) / 2, rel=1e-12)
 
 
 def test_fdm_converges_to_the_closed_form_at_first_order_otherwise():

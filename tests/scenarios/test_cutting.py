@@ -23,15 +23,24 @@ def test_force_model_is_specific_energy_times_chip_section():
     fc, ft = m.forces(c)
     assert fc == pytest.approx(m.specific_energy * 12e-3 / 280.0 * 4e-6, rel=1e-12)
     assert ft == pytest.approx(m.thrust_ratio * fc, rel=1e-12)
+    # along the arc only f_r cos(theta) of the feed is normal to the path: the force
+    # scales with cos(theta) (0.82 at the 280 rpm chord's ends, theta = 0.154 rad)
+    th = engagement_half_angle(c)
+    for theta in (th, -th / 2):
+        fct, ftt = m.forces(c, theta)
+        assert fct == pytest.approx(fc * np.cos(theta), rel=1e-12)
+        assert ftt == pytest.approx(ft * np.cos(theta), rel=1e-12)
+    F, _ = pulse_train(np.array([0.5 * c.period + 0.9 * th / c.omega]), c, m)
+    assert F[0, 2] == pytest.approx(ft * np.cos(0.9 * th), rel=1e-12)
+    assert F[0, 1] == pytest.approx(fc * np.cos(0.9 * th) ** 2, rel=1e-12)
     # the ambient paper (3.4): the cutting force "is only a few Newtons"
     assert 0.01 < fc < 5.0
 
 
 def test_tool_is_in_the_workpiece_about_the_papers_0_01_s():
     c = CuttingConditions(rpm=280.0)
-    # eq. 28 at 280 rpm: the paper's 9524.7 mm/s is N pi D / 60 with pi taken as 3.14
-    # (3.14 * 650 * 280 / 60 = 9524.67); with pi it is 9529.5 mm/s, 0.05 % more
-    assert 3.14 * 650.0 * 280.0 / 60.0 == pytest.approx(ref.TANGENTIAL_SPEED_280_MM_S, abs=0.05)
+    # eq. 28's v = N pi D / 60 with exact pi (9529.5 mm/s; the paper's text prints
+    # 9524.7, i.e. pi = 3.14, but its Tables 1-2 follow exact pi: test_surface.py)
     assert c.tangential_speed * 1e3 == pytest.approx(np.pi * 650.0 * 280.0 / 60.0, rel=1e-12)
     th = engagement_half_angle(c)
     t_cut = 2 * th / c.omega

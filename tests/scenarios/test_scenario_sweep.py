@@ -48,7 +48,8 @@ def test_sweep_on_a_dask_cluster_equals_the_local_run(tmp_path):
     distributed = pytest.importorskip("dask.distributed")
     kw = dict(engine="library", n_rev=1, rpm=360.0, progress=False)
     local = run_scenario_sweep("zeta", [0.01, 0.03], tmp_path / "local.jsonl", workers=1, **kw)
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+    # processes=True: the records cross a process boundary (pickled), as on a real cluster
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster:
         remote = run_scenario_sweep("zeta", [0.01, 0.03], tmp_path / "dask.jsonl",
                                     scheduler=cluster.scheduler_address, **kw)

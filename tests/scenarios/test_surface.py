@@ -21,28 +21,45 @@ def test_eq28_round_trip_is_exact():
 
 @pytest.mark.parametrize("rpm", ref.SPINDLE_SPEEDS_RPM)
 def test_eq28_reproduces_the_papers_tables_1_and_2(rpm):
-    # the paper evaluates v = N pi D / 60 with pi = 3.14 (its 9524.7 mm/s at 280 rpm);
-    # its Table 1 prints f to 4 significant digits, so omega = v f is known to
-    # v * half a unit of the last printed digit, plus Table 2's own rounding (0.05 Hz)
-    v = tangential_speed_mm_s(rpm) * 3.14 / np.pi
+    # eq. 28 with v = N pi D / 60 (exact pi); Table 1 prints f to 4 significant digits,
+    # so omega = v f is known to v * half a unit of the last printed digit, plus Table 2's
+    # own rounding (0.05 Hz); T = 1/f is printed to 0.1 mm (0.05) and carries f's
+    # rounding (T * ulp / f). Worst case over the tables: 0.44 of the omega tolerance,
+    # 0.74 of the T one
+    v = tangential_speed_mm_s(rpm)
     for f, w, T in zip(ref.TABLE1_SPATIAL_FREQ_PER_MM[rpm], ref.TABLE2_TIME_FREQ_HZ[rpm],
                        ref.TABLE1_PERIODS_MM[rpm]):
         digits = len(f"{f:.4g}".replace("0.", "").lstrip("0"))
         ulp = 10.0 ** (np.floor(np.log10(f)) - digits + 1)
-        assert abs(v * f - w) <= v * ulp / 2 + 0.05 + 0.3, (rpm, f, w)
-        # T = 1/f, printed to 0.1 mm
-        assert 1.0 / f == pytest.approx(T, abs=0.05 + T * ulp / f) or rpm == 360.0
+        assert abs(v * f - w) <= v * ulp / 2 + 0.05, (rpm, f, w)
+        assert abs(1.0 / f - T) <= 0.05 + T * ulp / f, (rpm, f, T)
 
 
 def test_a_surface_point_maps_back_to_its_pass():
+    # height_map itself: chords whose height is b x0 + k theta (linear in x0, so the
+    # interpolation between chords is exact, and in theta, so np.interp along the arc is
+    # exact); every grid point must get b x0(x, y) + k asin(y / R) with the arc
+    # kinematics x0 = x + R - sqrt(R^2 - y^2). Straight paths (x0 = x, theta = y / R)
+    # would be off by b y^2 / (2 R), up to 3.8e-3 * b at the rim
     c = CuttingConditions(rpm=280.0)
     R = c.head_radius
-    th = np.array([0.1, 0.0, -0.14])
+    b, k = 1.0, 1e-3
+    th = np.linspace(0.2, -0.2, 11)                              # decreasing, as simulated
+    x0s = np.array([-0.06, 0.0, 0.07])                           # beyond the disc's x0 range
+    passes = PassResponses(c, x0s, [th] * 3, [b * x0 + k * th for x0 in x0s], [0.0] * 3, None)
+    x, y, h = height_map(passes, 1e-3)
+    X, Y = np.meshgrid(x, y)
+    inside = np.isfinite(h)
+    assert inside.sum() > 7000
+    expect = b * (X + R - np.sqrt(R * R - Y * Y)) + k * np.arcsin(Y / R)
+    np.testing.assert_allclose(h[inside], expect[inside], rtol=0, atol=1e-15)
+    # and a point of the arc maps back to its pass and angle
+    th_p = np.array([0.1, 0.0, -0.14])
     for x0 in (-0.03, 0.0, 0.02):
-        x = x0 - R + R * np.cos(th)
-        y = R * np.sin(th)
-        np.testing.assert_allclose(x + R - np.sqrt(R * R - y * y), x0, atol=1e-15)
-        np.testing.assert_allclose(np.arcsin(y / R), th, atol=1e-15)
+        xp = x0 - R + R * np.cos(th_p)
+        yp = R * np.sin(th_p)
+        np.testing.assert_allclose(xp + R - np.sqrt(R * R - yp * yp), x0, atol=1e-15)
+        np.testing.assert_allclose(np.arcsin(yp / R), th_p, atol=1e-15)
 
 
 def _synthetic(c, fun):
