@@ -213,6 +213,7 @@ class AmbientResult:
             "max_with_isolation": mw, "max_without_isolation": mo,
             "rms_reduction_pct": pct(rw, ro), "max_reduction_pct": pct(mw, mo),
             "tip_rel_z_max_with_isolation_m": zw, "tip_rel_z_max_without_isolation_m": zo,
+            "tip_rel_z_max_reduction_pct": pct(zw, zo),
             "paper": {"rms_with_isolation": ref.AMBIENT_RMS_WITH_ISOLATION,
                       "rms_without_isolation": ref.AMBIENT_RMS_WITHOUT_ISOLATION,
                       "max_with_isolation": ref.AMBIENT_MAX_WITH_ISOLATION,

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from scenarios import reference as ref
 
-__all__ = ["run_all"]
+__all__ = ["run_all", "cutting_rows"]
 
 
 def _model_version():
@@ -97,18 +97,33 @@ def _cutting_section(rep, docs, out):
              "100-1200 Hz, three different modes) beside the waviness paper's Table 4 "
              "(measured at 280 rpm).")
     for d in docs:
-        rows = []
-        for i, (f, m) in enumerate(zip(d["dominant_frequencies_hz"], d["modes"])):
-            rows.append([i + 1, f, m["model_mode"], str(m["table3_mode"] or "unmeasured"),
-                         m["mode_frequency_hz"], ref.CUTTING_PEAKS_280_HZ[i] if d["rpm"] == 280
-                         else "", str(ref.CUTTING_PEAK_TABLE3_MODES[i])])
+        rows = cutting_rows(d)
         sec.table(["peak", "ours [Hz]", "model mode", "Table 3 mode", "mode [Hz]",
-                   "paper [Hz]", "paper's Table 3 mode"], rows,
+                   "paper, same Table 3 mode [Hz] (Table 4, 280 rpm)",
+                   "paper's Table 3 mode"], rows,
                   caption=f"cutting at {d['rpm']:g} rpm ({d['engine']}); force "
                           f"Fc {d['force_amplitude_n']['cutting_Fc']:.3f} N, "
                           f"Ft {d['force_amplitude_n']['thrust_Ft_z']:.3f} N")
     sec.figure(_png(out, "cutting_280rpm.png"), "cutting at 280 rpm: time histories of the "
                "last revolution and spectra (dashed: the paper's Table 4 peaks)")
+
+
+def cutting_rows(d):
+    """Rows of one speed's cutting table: each of our peaks beside the paper's peak of
+    the *same* Table 3 mode (Table 4, measured at 280 rpm: shown at every speed, as the
+    paper has no other), then the paper's peaks that none of ours matches."""
+    paper = dict(zip(ref.CUTTING_PEAK_TABLE3_MODES, ref.CUTTING_PEAKS_280_HZ))
+    rows, matched = [], set()
+    for i, (f, m) in enumerate(zip(d["dominant_frequencies_hz"], d["modes"])):
+        k = m["table3_mode"]
+        if k in paper:
+            matched.add(k)
+        rows.append([i + 1, f, m["model_mode"], str(k or "unmeasured"), m["mode_frequency_hz"],
+                     paper.get(k, "none of this mode"), str(k) if k in paper else "-"])
+    for k, fp in paper.items():
+        if k not in matched:
+            rows.append(["-", "none of this mode", "-", "-", "-", fp, str(k)])
+    return rows
 
 
 def _surface_section(rep, d, out):
@@ -175,7 +190,8 @@ def _ambient_section(rep, d, out):
                 d["max_reduction_pct"], p["max_without_isolation"], p["max_with_isolation"],
                 p["max_reduction_pct"]],
                ["tool tip rel. workpiece, max [nm]", d["tip_rel_z_max_without_isolation_m"] * 1e9,
-                d["tip_rel_z_max_with_isolation_m"] * 1e9, "", 140.47, 123.52, 12.1]],
+                d["tip_rel_z_max_with_isolation_m"] * 1e9, d["tip_rel_z_max_reduction_pct"],
+                140.47, 123.52, 100.0 * (140.47 - 123.52) / 140.47]],
               caption="ambient paper Table 4 beside ours (with: pads as fitted; without: pads "
                       "1000x stiffer; vertical ground acceleration)")
     sec.figure(_png(out, "ambient.png"), "record and synthesised excitation (Welch PSDs), "

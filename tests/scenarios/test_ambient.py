@@ -105,6 +105,8 @@ def test_isolation_lowers_the_tool_tip_rms(scenario_fmu, tmp_path):
     assert d["rms_with_isolation"] < d["rms_without_isolation"]
     assert d["max_with_isolation"] < d["max_without_isolation"]
     assert 0 < d["rms_reduction_pct"] < 100
+    zo, zw = d["tip_rel_z_max_without_isolation_m"], d["tip_rel_z_max_with_isolation_m"]
+    assert d["tip_rel_z_max_reduction_pct"] == pytest.approx(100 * (zo - zw) / zo, rel=1e-12)
     # without isolation the block follows the ground: the tool tip sees at least the
     # ground's own acceleration (the machine amplifies, it cannot cancel a rigid motion)
     assert d["rms_without_isolation"] > 0.5 * d["excitation_rms_m_s2"]

@@ -71,3 +71,20 @@ def test_report_in_the_browser(all_run):
         browser.close()
     finally:
         pw.stop()
+
+
+def test_cutting_table_pairs_the_papers_peaks_by_mode():
+    # ours: the holder (Table 3 mode 17) first, mode 7, an unmeasured mode; the paper's
+    # Table 4 lists 260 (12), 579.8 (14), 948.5 (17) Hz: only 948.5 sits beside ours, by
+    # mode, not by row order; 260 and 579.8 get rows of their own
+    from scenarios.report import cutting_rows
+    modes = [{"model_mode": 21, "table3_mode": 17, "mode_frequency_hz": 977.7},
+             {"model_mode": 7, "table3_mode": 7, "mode_frequency_hz": 179.8},
+             {"model_mode": 13, "table3_mode": None, "mode_frequency_hz": 328.0}]
+    for rpm in (200.0, 280.0, 360.0):
+        rows = cutting_rows({"rpm": rpm, "dominant_frequencies_hz": [984.7, 177.3, 326.7],
+                             "modes": modes})
+        assert rows[0][1] == 984.7 and rows[0][5] == 948.5 and rows[0][6] == "17"
+        assert rows[1][5] == "none of this mode" and rows[2][3] == "unmeasured"
+        assert [(r[5], r[6]) for r in rows[3:]] == [(260.0, "12"), (579.8, "14")]
+        assert all(c != "" for r in rows for c in r)          # no empty cells at any speed
