@@ -6,7 +6,7 @@ whatever the batch size up to ~64 cases (numpy's per-operation overhead on ~450 
 lines), which makes small batches expensive.  The same cse'd expressions printed as C
 (``sympy.printing.c``, a loop over the batch) cost microseconds per case.
 
-:func:`c_source` prints the C text from the sympy expressions (at derivation time, next
+:func:`c_function` prints the C text from the sympy expressions (at derivation time, next
 to the numpy text, both cached on disk); :func:`load` compiles it once with the system's
 C compiler (``$CC``, default ``cc``; ``-O2``, no ``-ffast-math``: the evaluation order
 and rounding are C's ordinary IEEE arithmetic) into the cache directory and returns
@@ -20,6 +20,7 @@ import ctypes
 import hashlib
 import logging
 import os
+import platform
 import shutil
 import subprocess
 import tempfile
@@ -62,27 +63,35 @@ def c_function(name, exprs, q_names, p_names, load_names):
     return "\n".join(lines) + "\n"
 
 
+# -ffp-contract=off: no fused multiply-adds (GCC fuses by default on aarch64), so the
+# C code rounds as numpy's does operation by operation
+_CFLAGS = ["-O2", "-ffp-contract=off", "-shared", "-fPIC"]
+
+
 def _compile(src: str, directory: Path) -> Path | None:
-    key = hashlib.sha256(src.encode()).hexdigest()[:16]
+    cc = os.environ.get("CC", "cc")
+    # the library depends on the source, the compiler, its flags and the machine
+    ident = "\n".join([src, cc, " ".join(_CFLAGS), platform.machine(), platform.system()])
+    key = hashlib.sha256(ident.encode()).hexdigest()[:16]
     lib = directory / f"miner_c_{key}.so"
     if lib.exists():
         return lib
-    cc = os.environ.get("CC", "cc")
-    if shutil.which(cc) is None:
+    if shutil.which(cc.split()[0] if cc.split() else cc) is None:
         log.info("no C compiler (%s): the miner uses its numpy code", cc)
         return None
-    directory.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=directory) as tmp:
-        c = Path(tmp) / "miner.c"
-        c.write_text(src)
-        out = Path(tmp) / "miner.so"
-        try:
-            subprocess.run([cc, "-O2", "-shared", "-fPIC", "-o", str(out), str(c), "-lm"],
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=directory) as tmp:
+            c = Path(tmp) / "miner.c"
+            c.write_text(src)
+            out = Path(tmp) / "miner.so"
+            subprocess.run(cc.split() + _CFLAGS + ["-o", str(out), str(c), "-lm"],
                            check=True, capture_output=True, timeout=300)
-        except (subprocess.SubprocessError, OSError) as err:
-            log.warning("compiling the miner's C code failed (%s): using numpy", err)
-            return None
-        os.replace(out, lib)          # atomic: concurrent workers see a whole library
+            os.replace(out, lib)      # atomic: concurrent workers see a whole library
+    except (subprocess.SubprocessError, OSError) as err:
+        log.warning("compiling the miner's C code into %s failed (%s): using numpy "
+                    "(about 6x slower per case)", directory, err)
+        return None
     return lib
 
 
@@ -143,5 +152,13 @@ def load(src: str, directory: Path) -> dict | None:
         if backend == "c":
             raise RuntimeError("MINER_BACKEND=c but the miner's C code could not be compiled")
         return None
-    lib = ctypes.CDLL(str(lib_path))
-    return {n: CFunction(lib, n, k) for n, k in C_FUNCTIONS.items()}
+    try:
+        lib = ctypes.CDLL(str(lib_path))
+        return {n: CFunction(lib, n, k) for n, k in C_FUNCTIONS.items()}
+    except (OSError, AttributeError) as err:      # a damaged or foreign library
+        if backend == "c":
+            raise RuntimeError(f"MINER_BACKEND=c but {lib_path} cannot be loaded: "
+                               f"{err}") from err
+        log.warning("the miner's compiled code %s cannot be loaded (%s): using numpy",
+                    lib_path, err)
+        return None

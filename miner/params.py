@@ -224,7 +224,7 @@ def q_operating(par: MinerParams):
 
 def base_vector(par: MinerParams):
     """Parameter vector in :data:`miner.model.P_NAMES` order, dampings and rest
-    positions still zero (see :func:`miner.equilibrium.parameter_vector`)."""
+    positions still zero (:func:`miner.simulate.prepare` fills them in)."""
     import numpy as np
     p = np.zeros(len(P_NAMES))
     for i, n in enumerate(P_NAMES):
