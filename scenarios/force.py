@@ -2,20 +2,26 @@
 
 Force model (mechanistic, specific cutting energy times chip cross-section):
 
-* chip cross-section removed per pass ``A = f_r a_p cos(theta)``: the feed per revolution
-  ``f_r = v_f / N`` measured normal to the arc path (the arc's normal is radial, the feed
-  is along x, so at the arc angle ``theta`` only ``f_r cos(theta)`` of it is normal to the
-  path), times the depth of cut ``a_p``. In steady fly-cutting the material removed per
-  pass is exactly this strip (volume per revolution = feed x depth x path length),
-  whatever the tool's nose radius;
+* chip cross-section removed per pass: the depth of cut ``a_p`` times the feed per
+  revolution ``f_r = v_f / N`` measured normal to the arc path (the arc's normal is
+  radial, the feed is along x, so at the arc angle ``theta`` only
+  ``f = f_r cos(theta)`` of it is normal to the path), less the cusp the round nose
+  (radius ``r_n``) leaves between two passes: in steady fly-cutting a pass removes, per
+  period ``f``, the strip ``f a_p`` minus the area of one cusp,
+
+      A = f a_p - (2 c r_n - c sqrt(r_n^2 - c^2) - r_n^2 asin(c / r_n)),  c = f / 2
+
+  (the circular segment under the cusp: ``2 c r_n - int_{-c}^{c} sqrt(r_n^2 - x^2) dx``),
+  i.e. ``f a_p - f^3 / (24 r_n)`` to leading order: 1.9 % below ``f a_p`` at 280 rpm
+  (:func:`chip_area`);
 * cutting (tangential) force ``F_c = u_c A``, opposite to the tool's velocity;
 * thrust force ``F_t = r_t F_c`` pushing the tool away from the workpiece (+z).
 
-The nose radius ``r_n`` does not change ``A``; it sets the engaged edge length
-``~ sqrt(2 r_n a_p) + f_r / 2`` and so the chip thickness (reported by
-:meth:`ForceModel.chip_geometry`, to show the chip thickness the specific energy is taken
-at), and the cusp ``f_r^2 / (8 r_n)`` of the surface at the feed period (far below the
-PSD1 band).
+The nose radius also sets the engaged edge length ``~ sqrt(2 r_n a_p) + f_r / 2`` and the
+maximum uncut chip thickness ``r_n - sqrt(r_n^2 + f^2 - 2 f sqrt(2 r_n a_p - a_p^2))``
+(3.57 / 2.92 / 2.43 um at 200 / 280 / 360 rpm; :meth:`ForceModel.chip_geometry`, to show
+the chip thickness the specific energy is taken at), and the cusp ``f_r^2 / (8 r_n)`` of
+the surface at the feed period (far below the PSD1 band).
 
 Sources of the figures (none is adjusted to any result of the scenarios):
 
@@ -35,8 +41,11 @@ Sources of the figures (none is adjusted to any result of the scenarios):
 * ``r_n = 1 mm``: nose radius of a round-nose diamond typical of ultra-precision
   fly-cutting; the waviness paper does not state its tool's radius (an assumption).
 
-The resulting forces (0.4 N cutting, 0.2 N thrust at 280 rpm) are consistent with the
-ambient paper's remark (sec. 3.4) that the cutting force "is only a few Newtons".
+The resulting forces (0.42 N cutting, 0.21 N thrust at 280 rpm) follow from the cited
+specific energy alone; no published force of these experiments was available to check
+them (the ambient paper's "only a few Newtons", sec. 3.4, is about the bearings' load,
+not the cutting force). A force level too low is a likely reason why our PSD1 PV is an
+order of magnitude below the paper's (docs/scenarios.md).
 """
 
 from __future__ import annotations
@@ -48,7 +57,8 @@ import numpy as np
 from scenarios import reference as ref
 
 __all__ = ["ForceModel", "CuttingConditions", "engagement_half_angle", "pulse_train",
-           "held_pulse_train", "revolution_step"]
+           "held_pulse_train", "revolution_step",
+           "chip_area"]
 
 
 @dataclass(frozen=True)
@@ -123,7 +133,8 @@ class ForceModel:
 
     def forces(self, cond: CuttingConditions, theta=0.0):
         """Cutting and thrust force [N] at arc angle ``theta`` [rad] (0: arc middle)."""
-        area = cond.feed_per_rev * cond.depth_of_cut * np.cos(theta)
+        area = chip_area(cond.feed_per_rev * np.cos(theta), cond.depth_of_cut,
+                         self.nose_radius)
         fc = self.specific_energy * area
         return fc, self.thrust_ratio * fc
 
@@ -131,11 +142,30 @@ class ForceModel:
         """Chip cross-section [m^2], engaged edge length [m], mean and maximum uncut chip
         thickness [m] and feed-mark cusp height [m] at the arc middle."""
         f, a, r = cond.feed_per_rev, cond.depth_of_cut, self.nose_radius
-        area = f * a
+        area = float(chip_area(f, a, r))
         width = np.sqrt(2 * r * a - a * a) + f / 2
         return {"area_m2": area, "engaged_edge_m": width, "mean_thickness_m": area / width,
-                "max_thickness_m": f * np.sqrt(2 * r * a - a * a) / r,
+                "max_thickness_m": float(r - np.sqrt(r * r + f * f
+                                                     - 2 * f * np.sqrt(2 * r * a - a * a))),
                 "cusp_height_m": f * f / (8 * r)}
+
+
+def chip_area(feed, depth, nose_radius):
+    """Chip cross-section [m^2] of a round-nose tool in steady cutting: ``feed x depth``
+    minus one cusp's area (module docstring); ``feed`` may be an array.
+
+    Valid while the cusp ``feed^2 / (8 r)`` is below the depth (0.23 um against 4 um)."""
+    f = np.asarray(feed, float)
+    r = float(nose_radius)
+    c = f / 2
+    # cusp = int_{-c}^{c} (r - sqrt(r^2 - x^2)) dx, in the cancellation-free form
+    # x^2 / (r + sqrt(r^2 - x^2)) (the closed form 2 c r - c sqrt(r^2 - c^2) - r^2 asin(c/r)
+    # loses 7 digits to cancellation at c / r = 0.02), by 8-point Gauss-Legendre on the even
+    # analytic integrand (error ~ (c / r)^16)
+    xg, wg = np.polynomial.legendre.leggauss(8)
+    x = np.multiply.outer(c, xg)
+    cusp = c * np.sum(wg * x * x / (r + np.sqrt(r * r - x * x)), axis=-1)
+    return f * depth - cusp
 
 
 def engagement_half_angle(cond: CuttingConditions, x0: float = 0.0) -> float:
@@ -191,6 +221,9 @@ def pulse_train(t, cond: CuttingConditions, model: ForceModel = ForceModel(), *,
     return F, np.where(inside, theta, np.nan)
 
 
+_GAUSS = np.polynomial.legendre.leggauss(6)
+
+
 def held_pulse_train(n: int, dt: float, cond: CuttingConditions,
                      model: ForceModel = ForceModel(), *, x0: float = 0.0, phase: float = 0.5):
     """The exact pulse train held over each step: its mean over ``[k dt, (k + 1) dt)``.
@@ -202,7 +235,7 @@ def held_pulse_train(n: int, dt: float, cond: CuttingConditions,
     of the exact pulse: a step the tool enters or leaves the workpiece in carries the
     fraction of the step the tool is in the cut, and every step the exact impulse
     ``int F dt`` of the force over it (area-preserving), with the ``cos``/``sin``
-    variation along the arc integrated in closed form.
+    variation along the arc integrated by Gauss-Legendre quadrature.
 
     Parameters
     ----------
@@ -217,7 +250,6 @@ def held_pulse_train(n: int, dt: float, cond: CuttingConditions,
     """
     T, w = cond.period, cond.omega
     th_e = engagement_half_angle(cond, x0)
-    fc0, ft0 = model.forces(cond, 0.0)
     t0 = np.arange(n) * dt
     t1 = t0 + dt
     F = np.zeros((n, 3))
@@ -240,13 +272,16 @@ def held_pulse_train(n: int, dt: float, cond: CuttingConditions,
         on = (b > a) & ~same
         # theta = -w (t - tc): theta runs from th_a down to th_b over [a, b]
         th_a, th_b = -w * (a[on] - tc[on]), -w * (b[on] - tc[on])
-        # int F dt = (1/w) int_{th_b}^{th_a} F(theta) dtheta
-        i_cos = np.sin(th_a) - np.sin(th_b)                                   # int cos
-        i_cos2 = (th_a - th_b) / 2 + (np.sin(2 * th_a) - np.sin(2 * th_b)) / 4  # int cos^2
-        i_sincos = (np.sin(th_a) ** 2 - np.sin(th_b) ** 2) / 2                 # int sin cos
-        F[on, 0] += -fc0 * i_sincos / w / dt
-        F[on, 1] += fc0 * i_cos2 / w / dt
-        F[on, 2] += ft0 * i_cos / w / dt
+        # int F dt = (1/w) int_{th_b}^{th_a} F(theta) dtheta, by 6-point Gauss-Legendre
+        # over the step's angle (|th_a - th_b| <= w dt = 4e-3 rad: exact to round-off for
+        # the smooth F(theta) of :meth:`ForceModel.forces`)
+        mid, half_w = (th_a + th_b) / 2, (th_a - th_b) / 2
+        for xg, wg in zip(*_GAUSS):
+            th = mid + half_w * xg
+            fc, ft = model.forces(cond, th)
+            F[on, 0] += wg * half_w * (-fc * np.sin(th)) / w / dt
+            F[on, 1] += wg * half_w * (fc * np.cos(th)) / w / dt
+            F[on, 2] += wg * half_w * ft / w / dt
         frac[on] += (b[on] - a[on]) / dt
     return F, frac
 

@@ -67,7 +67,8 @@ TIME_BAND_HZ = (100.0, 1200.0)
 # with 3 / 5 / 9 / 13 / 17 / 25 / 33 / 49 / 65 chords: from 25 chords on the PV stays in
 # 4.49-4.61 nm (+-1.5 %) and the change in -8.8 to -9.9 % (+-0.6 points; the interpolation
 # between chords still moves the extremes that make a PV); 33 chords cost about 1 s with
-# the library.
+# the library. (Run with the chip area f a_p; the cusp correction since lowers every PV
+# by 1.9 % and leaves the changes as they are.)
 DEFAULT_CHORDS = 33
 QUICK_CHORDS = 3               # the quick subset: not converged (PV -16 %, change -19 %)
 

@@ -18,23 +18,43 @@ from scenarios.surface import simulate_passes
 def test_force_model_is_specific_energy_times_chip_section():
     c = CuttingConditions(rpm=280.0)
     m = ForceModel()
-    # feed per revolution 12 mm/min / 280 rpm = 42.857 um; A = f a_p
-    assert c.feed_per_rev == pytest.approx(12e-3 / 280.0, rel=1e-12)
+    f, a, r = 12e-3 / 280.0, 4e-6, m.nose_radius
+    # feed per revolution 12 mm/min / 280 rpm = 42.857 um
+    assert c.feed_per_rev == pytest.approx(f, rel=1e-12)
+    # A = f a_p less one cusp's area, int (r - sqrt(r^2 - x^2)) over a feed period:
+    # f^3 / (24 r) + f^5 / (640 r^3) + f^7 / (7168 r^5) + ... (the next term is 1e-12 of
+    # A, hence rel 1e-11); 1.9 % below f a_p
+    cusp = lambda f: f ** 3 / (24 * r) + f ** 5 / (640 * r ** 3) + f ** 7 / (7168 * r ** 5)  # noqa: E731
+    area = m.chip_geometry(c)["area_m2"]
+    assert area == pytest.approx(f * a - cusp(f), rel=1e-11)
+    assert 1 - area / (f * a) == pytest.approx(0.0191, abs=5e-5)
     fc, ft = m.forces(c)
-    assert fc == pytest.approx(m.specific_energy * 12e-3 / 280.0 * 4e-6, rel=1e-12)
+    assert fc == pytest.approx(m.specific_energy * area, rel=1e-12)
     assert ft == pytest.approx(m.thrust_ratio * fc, rel=1e-12)
     # along the arc only f_r cos(theta) of the feed is normal to the path: the force
-    # scales with cos(theta) (0.82 at the 280 rpm chord's ends, theta = 0.154 rad)
+    # is u_c A(f_r cos theta), i.e. cos(theta) times fc to within the cusp term's change
+    # (1.9 % (1 - cos^2 theta) < 5e-4 at the chord's ends, theta = 0.154 rad)
     th = engagement_half_angle(c)
     for theta in (th, -th / 2):
         fct, ftt = m.forces(c, theta)
-        assert fct == pytest.approx(fc * np.cos(theta), rel=1e-12)
-        assert ftt == pytest.approx(ft * np.cos(theta), rel=1e-12)
+        fa = f * np.cos(theta)
+        assert fct == pytest.approx(m.specific_energy * (fa * a - cusp(fa)), rel=1e-11)
+        assert fct == pytest.approx(fc * np.cos(theta), rel=5e-4)
+        assert ftt == pytest.approx(m.thrust_ratio * fct, rel=1e-12)
     F, _ = pulse_train(np.array([0.5 * c.period + 0.9 * th / c.omega]), c, m)
-    assert F[0, 2] == pytest.approx(ft * np.cos(0.9 * th), rel=1e-12)
-    assert F[0, 1] == pytest.approx(fc * np.cos(0.9 * th) ** 2, rel=1e-12)
-    # the ambient paper (3.4): the cutting force "is only a few Newtons"
-    assert 0.01 < fc < 5.0
+    fct, ftt = m.forces(c, 0.9 * th)
+    assert F[0, 2] == pytest.approx(ftt, rel=1e-12)
+    assert F[0, 1] == pytest.approx(fct * np.cos(0.9 * th), rel=1e-12)
+
+
+def test_chip_thickness_of_the_round_nose():
+    # the maximum uncut chip thickness of a round nose r, feed f, depth a:
+    # r - sqrt(r^2 + f^2 - 2 f sqrt(2 r a - a^2)) (the review's numerical chip: 3.57, 2.92,
+    # 2.43 um, printed to 0.01 um)
+    m = ForceModel()
+    for rpm, h in ((200.0, 3.57e-6), (280.0, 2.92e-6), (360.0, 2.43e-6)):
+        g = m.chip_geometry(CuttingConditions(rpm=rpm))
+        assert g["max_thickness_m"] == pytest.approx(h, abs=0.005e-6), rpm
 
 
 def test_tool_is_in_the_workpiece_about_the_papers_0_01_s():
@@ -64,15 +84,19 @@ def test_held_pulse_is_the_exact_pulse_averaged_over_each_step():
     c, m = CuttingConditions(rpm=360.0), ForceModel()
     dt, n = 1e-4, 7000
     F, frac = held_pulse_train(n, dt, c, m)
-    # the impulse of every revolution is the closed form int F dt over the cut:
-    # Fz: ft (2 sin th_e) / w, Fy: fc (th_e + sin(2 th_e) / 2) / w, Fx: 0 (odd in theta)
+    # the impulse of every revolution is int F dt over the cut, here by adaptive
+    # quadrature of the force along the arc (dt = dtheta / w): to 1e-10 (quad's tolerance)
+    from scipy.integrate import quad
     fc, ft = m.forces(c)
     th, w = engagement_half_angle(c), c.omega
+    q = lambda g: quad(g, -th, th, epsabs=0, epsrel=1e-12)[0] / w      # noqa: E731
+    want = [q(lambda x: -m.forces(c, x)[0] * np.sin(x)), q(lambda x: m.forces(c, x)[0] * np.cos(x)),
+            q(lambda x: m.forces(c, x)[1])]
     edges = np.round(np.arange(5) * c.period / dt).astype(int)
     for a, b in zip(edges[:-1], edges[1:]):            # steps of revolution k (gaps between)
         imp = F[a:b].sum(0) * dt
-        assert imp[2] == pytest.approx(ft * 2 * np.sin(th) / w, rel=1e-12)
-        assert imp[1] == pytest.approx(fc * (th + np.sin(2 * th) / 2) / w, rel=1e-12)
+        assert imp[2] == pytest.approx(want[2], rel=1e-10)
+        assert imp[1] == pytest.approx(want[1], rel=1e-10)
         assert abs(imp[0]) <= 1e-12 * imp[1]
         assert frac[a:b].sum() * dt == pytest.approx(2 * th / w, rel=1e-12)   # exact length
     # against a fine midpoint average of the sampled pulse: its edge steps are off by at
