@@ -53,7 +53,17 @@ def test_sweep_on_a_dask_cluster_equals_the_local_run(tmp_path):
                                   dashboard_address=None) as cluster:
         remote = run_scenario_sweep("zeta", [0.01, 0.03], tmp_path / "dask.jsonl",
                                     scheduler=cluster.scheduler_address, **kw)
-    assert remote.records == local.records
+    # a worker process solves the eigenproblem itself (this process may hold a cached
+    # solution from another path): the solver converges to 1e-9 relative
+    # (test_improvement.py), so the records agree to that, not bit for bit
+    assert len(remote.records) == len(local.records)
+    for r, q in zip(remote.records, local.records):
+        assert r.keys() == q.keys()
+        for k in r:
+            if isinstance(r[k], float):
+                assert r[k] == pytest.approx(q[k], rel=1e-9), k
+            else:
+                assert r[k] == q[k], k
     # more damping, less motion in the cut
     assert remote.records[1]["tip_rel_z_pv_in_cut_nm"] < remote.records[0]["tip_rel_z_pv_in_cut_nm"]
 
