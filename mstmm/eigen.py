@@ -664,7 +664,11 @@ def natural_frequencies(system, fmax_hz: float, fmin_hz: float = 0.0, *,
     if verify:
         from mstmm.global_form import GlobalModel
         gm = GlobalModel(system, beam_elements=beam_elements)
-        oracle = gm.frequencies_hz(fmax_hz=fmax_hz * 1.05, fmin_hz=fmin_hz)
+        # beams: the FE mesh's error (up to ~1e-4) dwarfs the round-off of an unrefined
+        # solve (~1e-11), and the probes are 1e-6 off the seeds; rigid models: the
+        # refined values, exact to ~1e-12, for probes 1e-9 off
+        oracle = (gm.frequencies_estimate_hz if has_beams else gm.frequencies_hz)(
+            fmax_hz=fmax_hz * 1.05, fmin_hz=fmin_hz)
         if wmin == 0.0:
             # the 6 per free part lowest are its rigid-body modes (~0 up to round-off)
             elastic = np.sort(oracle)[rigid_modes:]

@@ -803,6 +803,21 @@ class GlobalModel:
             keep &= f <= fmax_hz
         return f[keep]
 
+    def frequencies_estimate_hz(self, fmax_hz, fmin_hz=0.0) -> np.ndarray:
+        """:meth:`frequencies_hz` without its refinement: values only, one Jacobi-scaled
+        dense ``eigh`` of the inverse form ``M x = mu (K + s M) x`` (relative round-off
+        about ``eps lam / lam_min``: 2e-11 on the 20-body benchmark's band, 8e-10 on the
+        UFCMT's, far below a beam mesh's discretisation error).  Models above
+        :data:`mstmm.pencil.DENSE_MAX` reduced DOFs get :meth:`frequencies_hz`."""
+        if self.n > pencil.DENSE_MAX or self.n == 0:
+            return self.frequencies_hz(fmax_hz, fmin_hz)
+        pen = self._pencil
+        s = pen.shift()
+        lam = pen.dense_inverse(mu_range=(1.0 / ((TWO_PI * fmax_hz) ** 2 + s), np.inf),
+                                vectors=False)[0]
+        f = np.sqrt(np.clip(np.sort(lam), 0.0, None)) / TWO_PI
+        return f[(f >= fmin_hz) & (f <= fmax_hz)]
+
     def count(self, fmin_hz, fmax_hz) -> int:
         """Number of natural frequencies with ``fmin_hz < f <= fmax_hz``.
 

@@ -278,10 +278,11 @@ def test_auto_count_runs_where_the_fe_oracle_is_not_a_tight_upper_bound(monkeypa
     assert res.count_evaluations == 0 and any("upper bound in 10 of 10" in n for n in res.notes)
     true = GlobalModel(s, beam_elements=24).frequencies_hz
     # an oracle below the roots (not an upper bound): the argument count must run in
-    # those brackets
-    monkeypatch.setattr(GlobalModel, "frequencies_hz",
-                        lambda self, fmax_hz=None, fmin_hz=0.0:
-                        true(fmax_hz, fmin_hz) * (1 - 1e-4))
+    # those brackets (beam models take the oracle from the unrefined values)
+    for name in ("frequencies_hz", "frequencies_estimate_hz"):
+        monkeypatch.setattr(GlobalModel, name,
+                            lambda self, fmax_hz=None, fmin_hz=0.0:
+                            true(fmax_hz, fmin_hz) * (1 - 1e-4))
     res2 = natural_frequencies(s, 1200.0)
     assert res2.path == "seeded" and res2.verified
     assert res2.count_evaluations > 0

@@ -293,3 +293,17 @@ def test_beam_without_torsional_inertia():
     f0 = GlobalModel(clamped(no_ip), beam_elements=8).frequencies_hz(5000.0)
     keep = np.sort(np.r_[fam["axial"], fam["xy"], fam["xz"]])
     np.testing.assert_allclose(f0, keep[keep <= 5000.0], rtol=1e-9)
+
+
+@pytest.mark.parametrize("name", ["cantilever_beam.toml", "branched_tree.toml"])
+def test_unrefined_estimate_agrees_with_the_refined_values(name):
+    """``frequencies_estimate_hz`` (the seeds of beam models' eigen search) skips the
+    refinement: its values differ from the refined ones by round-off only.  1e-9: the
+    inverse form's round-off eps lam / lam_min over these bands is below 1e-10; the
+    search's probes sit 1e-6 off the seeds."""
+    from mstmm.modelfile import examples_dir, load_model
+    gm = GlobalModel(load_model(examples_dir() / name), beam_elements=24)
+    a = gm.frequencies_estimate_hz(1200.0)
+    b = gm.frequencies_hz(fmax_hz=1200.0)
+    assert a.size == b.size > 0
+    np.testing.assert_allclose(a, b, rtol=1e-9)
