@@ -26,10 +26,18 @@ def _emit(args, doc, lines):
 
 
 def _fmu(args):
-    from scenarios.engine import ensure_fmu
+    from scenarios.engine import check_fmu_tunables, ensure_fmu
     if args.engine != "fmu":
         return None
-    return ensure_fmu(args.fmu, args.out)
+    fmu = ensure_fmu(args.fmu, args.out)
+    # up front: the tunables this scenario sets (all: both), not late in the run
+    needed = {"all": ("30.k_z", "44.k_z"), "ambient": ("44.k_z",),
+              "improvement": ("30.k_z",)}.get(args.name, ())
+    if args.name == "sweep" and args.param not in ("rpm", None):
+        from scenarios.engine import PARAM_FMI
+        needed = (args.param,) if args.param in PARAM_FMI and args.param != "zeta" else ()
+    check_fmu_tunables(fmu, needed)
+    return fmu
 
 
 def _cmd_cutting(args):
@@ -174,7 +182,8 @@ def _cmd_sweep(args):
 
 def _cmd_all(args):
     from scenarios.report import run_all
-    d = run_all(args.out, engine=args.engine, fmu=args.fmu, quick=args.quick,
+    fmu = _fmu(args)
+    d = run_all(args.out, engine=args.engine, fmu=fmu, quick=args.quick,
                 progress=not args.no_progress)
     lines = [f"wrote {d['report']} and {args.out / 'all.json'}",
              f"  cutting 280 rpm: {[round(f, 1) for f in d['cutting'][1]['dominant_frequencies_hz']]}"

@@ -28,7 +28,7 @@ import numpy as np
 log = logging.getLogger("scenarios")
 
 __all__ = ["INPUTS", "FMAX_HZ", "TimeResponse", "run", "ensure_fmu", "mode_frequencies",
-           "model_file_sha256", "fmu_model_sha256", "file_sha256",
+           "model_file_sha256", "fmu_model_sha256", "file_sha256", "check_fmu_tunables",
            "ufcmt_system", "table3_to_model_mode", "model_to_table3_mode"]
 
 INPUTS = ("Fx", "Fy", "Fz", "ag_x", "ag_y", "ag_z")
@@ -147,16 +147,49 @@ def mode_frequencies(params=None) -> np.ndarray:
     return state_space(params).omega / (2 * np.pi)
 
 
+def fmu_tunables(fmu) -> set:
+    """Names of the FMU's tunable parameters (``hinge30.k_z``, ``zeta``, ...)."""
+    from fmpy import read_model_description
+    md = read_model_description(str(fmu))
+    return {v.name for v in md.modelVariables if v.causality == "parameter"}
+
+
+def check_fmu_tunables(fmu, needed=TUNABLES):
+    """Refuse (``ValueError``) an FMU that lacks a tunable the scenarios set: ``needed``
+    are model paths (``44.k_z``: the ambient scenario's pads, ``30.k_z``: the
+    improvement's clamp)."""
+    have = fmu_tunables(fmu)
+    missing = [f"{PARAM_FMI[p]} ({p})" for p in needed if PARAM_FMI[p] not in have]
+    if missing:
+        raise ValueError(f"the FMU {fmu} lacks the tunable parameter(s) "
+                         f"{', '.join(missing)}; build it with `ufcmt fmu build "
+                         + " ".join(f"--tunable {p}" for p in TUNABLES) + "`")
+
+
 def ensure_fmu(fmu=None, out_dir=None) -> Path:
     """Path of a UFCMT FMU: ``fmu`` if given, else ``out_dir/UFCMT.fmu``, built (about
-    5 s, ``ufcmt fmu build --tunable 30.k_z --tunable 44.k_z``) when missing."""
+    5 s, ``ufcmt fmu build --tunable 30.k_z --tunable 44.k_z``) when missing or when it
+    was built from another model file than the current one (the sha256 of its
+    ``resources/*.toml`` differs from ``mstmm/models/ufcmt.toml``'s): a cached FMU is
+    never reused for a changed model. A given ``fmu`` built from another model file is
+    refused with the two hashes (``ValueError``)."""
     if fmu is not None:
         p = Path(fmu)
         if not p.is_file():
             raise FileNotFoundError(f"FMU {p} does not exist (build it with "
                                     "`ufcmt fmu build --tunable 30.k_z --tunable 44.k_z`)")
+        built, now = fmu_model_sha256(p), model_file_sha256()
+        if built != now:
+            raise ValueError(f"the FMU {p} was built from another model file (sha256 "
+                             f"{built[:16]}) than the current mstmm/models/ufcmt.toml "
+                             f"({now[:16]}); rebuild it with `ufcmt fmu build --tunable "
+                             "30.k_z --tunable 44.k_z`")
         return p
     p = Path(out_dir or ".") / "UFCMT.fmu"
+    if p.is_file() and fmu_model_sha256(p) != model_file_sha256():
+        log.info("%s was built from another model file (sha256 %s, now %s): rebuilding", p,
+                 fmu_model_sha256(p)[:16], model_file_sha256()[:16])
+        p.unlink()
     if not p.is_file():
         from fmu_src.build import build_fmu
         log.info("building %s", p)

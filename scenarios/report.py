@@ -69,6 +69,10 @@ def run_all(out_dir, *, engine="fmu", fmu=None, quick=False, progress=False) -> 
     name, sha = _model_version()
     rep.setting("model file", f"{name} (sha256 {sha})")
     rep.setting("engine", engine + (f" ({fmu})" if fmu else ""))
+    if fmu:
+        from scenarios.engine import fmu_model_sha256
+        rep.setting("FMU's model file", f"sha256 {fmu_model_sha256(fmu)[:16]} (resources/ of "
+                                        f"the FMU; equal to the model file's, checked)")
     rep.setting("settings", "quick subset" if quick else "full")
     rep.setting("revolutions per run", n_rev)
     rep.setting("surface chords / grid [mm]", f"{npos} / {grid * 1e3:g}"
