@@ -131,14 +131,23 @@ class CuttingResult:
                            label="paper Table 4 (280 rpm, measured)" if k == 0 else None)
             a_.set(xlabel="frequency [Hz]", ylabel=lab)
             a_.grid(alpha=0.3)
-        for f, m in zip(self.peaks_hz, self.modes):
+        # labels alternate left/right of their markers in frequency order, so that two
+        # peaks close together do not write over each other
+        order = np.argsort(self.peaks_hz)
+        for rank, j in enumerate(order):
+            f, m = self.peaks_hz[j], self.modes[j]
             i = np.argmin(np.abs(self.freq_hz - f))
+            left = rank % 2 == 0
             ax[1, 0].plot(f, self.acc_spectrum[i], "v", color="C2")
             ax[1, 0].annotate(f"{f:.0f} Hz\nmode {m['model_mode']}", (f, self.acc_spectrum[i]),
-                              fontsize=7, xytext=(3, 3), textcoords="offset points")
+                              fontsize=7, xytext=(-4 if left else 4, 6),
+                              textcoords="offset points", ha="right" if left else "left",
+                              va="bottom")
+        # head room for the labels of the peaks, below the subplot's title
+        ax[1, 0].set_ylim(0, 1.3 * np.max(self.acc_spectrum[band]))
         ax[1, 0].set_title("acceleration spectrum (one revolution)")
         ax[1, 1].set_title("displacement spectrum (one revolution)")
-        ax[1, 0].legend(fontsize=7)
+        ax[1, 0].legend(fontsize=7, loc="upper left")
         return eng.finish_figure(fig, path, show_plot)
 
 

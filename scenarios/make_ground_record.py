@@ -7,8 +7,9 @@ paper states for the UFCMT's site (sec. 5): the vibration-sensitive band is 1-15
 the acceleration "is generally below 2e-2 m/s^2". The amplitude spectrum is flat from 1 to
 150 Hz with cosine tapers over 0.5-1 Hz and 150-180 Hz, plus four narrow peaks typical of a
 workshop floor (chosen, not measured): 12 Hz (traffic), 25 Hz (a pump), 50 Hz (mains
-machinery), 100 Hz (its harmonic), each Gaussian with 1 Hz standard deviation and three
-times the floor's amplitude. The record is scaled to an RMS of 4e-3 m/s^2, which keeps
+machinery), 100 Hz (its harmonic), each a Gaussian of 1 Hz standard deviation added to
+the floor with three times its amplitude (so four times the floor's amplitude at each
+peak's centre). The record is scaled to an RMS of 4e-3 m/s^2, which keeps
 its maximum below 2e-2 m/s^2 (checked when written).
 """
 
