@@ -46,12 +46,13 @@ def main(argv=None):
         fmu = ensure_fmu(None, d)
         print(f"FMU build (--tunable 30.k_z --tunable 44.k_z): {time.perf_counter() - t0:.1f} s")
         n_rev = 2 if args.quick else 4
-        npos = 3 if args.quick else 5
+        npos = surface.QUICK_CHORDS if args.quick else surface.DEFAULT_CHORDS
         grid = 0.5e-3 if args.quick else 0.25e-3
         for engine in ("library", "fmu"):
             kw = {"engine": engine, "fmu": fmu if engine == "fmu" else None}
             tc = best(lambda: cutting.run_cutting(280.0, n_rev=n_rev, **kw), args.repeat)
-            steps = int(round(n_rev * 60 / 280 / 1e-4))
+            steps = n_rev * cutting.revolution_step(cutting.CuttingConditions(rpm=280.0),
+                                                    1e-4)[0]
             print(f"[{engine}] cutting 280 rpm, {n_rev} rev ({steps} steps): {tc:.2f} s"
                   + (f" = {tc / steps * 1e6:.0f} us/step" if engine == "fmu" else ""))
             ts = best(lambda: surface.run_surface(280.0, n_positions=npos, n_rev=n_rev,
