@@ -70,7 +70,7 @@ TIME_BAND_HZ = (100.0, 1200.0)
 # the library. (Run with the chip area f a_p; the cusp correction since lowers every PV
 # by 1.9 % and leaves the changes as they are.)
 DEFAULT_CHORDS = 33
-QUICK_CHORDS = 3               # the quick subset: not converged (PV -16 %, change -19 %)
+QUICK_CHORDS = 3               # the quick subset: not converged (PV -14 %, change -18.6 %)
 
 
 def chords_note(n_positions: int) -> str:
@@ -78,7 +78,7 @@ def chords_note(n_positions: int) -> str:
     if n_positions >= DEFAULT_CHORDS:
         return ""
     return (f"{n_positions} chords, fewer than the converged default {DEFAULT_CHORDS}: the PV "
-            "and its change are not converged (3 chords: PV 16 % low, the improvement's "
+            "and its change are not converged (3 chords: PV about 15 % low, the improvement's "
             "change -18.6 % instead of -9.9 %; docs/scenarios.md)")
 
 
