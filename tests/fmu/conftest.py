@@ -16,6 +16,17 @@ from mstmm.modelfile import default_model_path, load_model
 FMAX_HZ = 2000.0          # the build's (and README's) cut-off of the retained modes
 
 
+@pytest.fixture(autouse=True)
+def _restore_sys_path():
+    """Loading the FMU in this process puts its ``resources`` folder (with the FMU's
+    copy of ``mstmm``) on ``sys.path`` (pythonfmu does); a test leaves it as it found
+    it, so that processes started by later tests import the project's packages."""
+    import sys
+    saved = list(sys.path)
+    yield
+    sys.path[:] = saved
+
+
 @pytest.fixture(scope="session")
 def ufcmt_fmu(tmp_path_factory):
     """The built FMU: a ``BuildResult`` (``.fmu``, ``.crosscheck``, ``.guid``, ...)."""

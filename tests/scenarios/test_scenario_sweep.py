@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -44,8 +45,21 @@ def test_sweep_rerun_with_other_settings_does_not_return_the_old_records(tmp_pat
     assert len(read_table(table)) == 4
 
 
-def test_sweep_on_a_dask_cluster_equals_the_local_run(tmp_path):
+def _project_path_only(path):
+    """``sys.path`` without the folders that carry another ``mstmm`` than this project's:
+    an FMU loaded in this process earlier in the session (tests/fmu) leaves its
+    ``resources`` folder, with the FMU's partial copy of ``mstmm``, on ``sys.path``
+    (pythonfmu puts it there), and worker processes started later inherit it."""
+    import mstmm
+    own = Path(mstmm.__file__).resolve().parent
+    return [p for p in path
+            if not (Path(p or ".") / "mstmm").is_dir()
+            or (Path(p or ".") / "mstmm").resolve() == own]
+
+
+def test_sweep_on_a_dask_cluster_equals_the_local_run(tmp_path, monkeypatch):
     distributed = pytest.importorskip("dask.distributed")
+    monkeypatch.setattr(sys, "path", _project_path_only(sys.path))
     kw = dict(engine="library", n_rev=1, rpm=360.0, progress=False)
     local = run_scenario_sweep("zeta", [0.01, 0.03], tmp_path / "local.jsonl", workers=1, **kw)
     # processes=True: the records cross a process boundary (pickled), as on a real cluster
