@@ -393,29 +393,14 @@ class ExpandedMatrix:
 
     def data(self, omega) -> np.ndarray:
         """Scaled nonzero entries at one (real or complex) ``omega`` [rad/s]."""
-        w2 = omega * omega
-        if not self._beam_terms:
-            return self._d0 + w2 * self._d2
-        cplx = isinstance(omega, complex) or np.iscomplexobj(omega)
-        d = (self._d0 + w2 * self._d2).astype(complex if cplx else float)
-        vals = []
-        # one batched matrix exponential for every beam segment
-        A = np.stack([beam_field_matrix(el, np.array([omega]))[0] * s_len
-                      for el, rev, s_len, *_ in self._beam_terms])
-        E = field_expm(A)
-        for (el, rev, s_len, r0, sc, SP), B, Eb in zip(self._beam_terms, self._beam_B, E):
-            vals.append((-(B @ Eb @ B.T) @ SP).ravel())
-        v = np.concatenate(vals) * self._scale_beam
-        d += np.bincount(self._inv_beam, weights=v.real, minlength=self.nnz)
-        if cplx:
-            d += 1j * np.bincount(self._inv_beam, weights=v.imag, minlength=self.nnz)
-        return d
+        return self.data_many([omega])[0]
 
     def data_many(self, omegas) -> np.ndarray:
-        """:meth:`data` at many real ``omegas`` at once, shape ``(len(omegas), nnz)``:
-        one field matrix and one batched matrix exponential per beam segment for the
-        whole batch instead of one per frequency (identical values)."""
-        w = np.atleast_1d(np.asarray(omegas, dtype=float))
+        """Scaled nonzero entries at many (real or complex) ``omegas`` at once, shape
+        ``(len(omegas), nnz)``: one field matrix and one batched matrix exponential per
+        beam segment for the whole batch."""
+        w = np.atleast_1d(np.asarray(omegas))
+        w = w.astype(complex if np.iscomplexobj(w) else float)
         d = self._d0[None, :] + (w * w)[:, None] * self._d2[None, :]
         if not self._beam_terms or w.size == 0:
             return d
