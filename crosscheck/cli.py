@@ -10,11 +10,35 @@ log = logging.getLogger("ufcmt.crosscheck")
 
 
 def _paths(args):
+    """The model files to check: the model (or the UFCMT), with ``--examples`` every
+    bundled example, and the turned variant of each (``--examples`` or ``--turned``,
+    crosscheck.variants) written to a temporary folder."""
+    import tempfile
+
     from mstmm.modelfile import default_model_path, list_examples
+
+    from crosscheck.variants import turned_model_file
     paths = [args.model or default_model_path()]
     if args.examples:
         paths += list(list_examples())
+    if args.examples or args.turned:
+        tmp = tempfile.mkdtemp(prefix="crosscheck_turned_")
+        paths += [turned_model_file(p, tmp) for p in list(paths)]
     return paths
+
+
+def _check_report_dir(path):
+    """Refuse an unusable ``--report`` folder before minutes of analyses, not after."""
+    import os
+    from pathlib import Path
+    d = Path(path)
+    if d.exists() and not d.is_dir():
+        raise ValueError(f"--report {path}: exists and is not a folder")
+    probe = d
+    while not probe.exists():
+        probe = probe.parent
+    if not os.access(probe, os.W_OK):
+        raise ValueError(f"--report {path}: {probe} is not writable")
 
 
 def json_cases(checks) -> dict:
@@ -22,7 +46,11 @@ def json_cases(checks) -> dict:
     "tolerance", ...}]}`` plus the models, timings and units."""
     cases = [v.as_json() for c in checks for v in c.verdicts]
     return {"cases": cases,
-            "passed": all(c["passed"] for c in cases),
+            # no case failed; a skipped case (passed false, status "skipped", with its
+            # reason in "skipped") is listed but does not fail the run
+            "passed": all(c["passed"] or c["skipped"] for c in cases),
+            "counts": {k: sum(c["status"] == k for c in cases)
+                       for k in ("passed", "failed", "skipped")},
             "models": [{"model": c.model, "path": c.path, "passed": c.passed,
                         "timings_s": c.timings, "notes": c.notes} for c in checks],
             "units": {"timings_s": "s", "frequency": "Hz", "value": "see metric"}}
@@ -37,6 +65,8 @@ def _cmd(args):
 
     opts = Options(fmax_hz=args.fmax, meshes=tuple(args.meshes) if args.meshes else None,
                    time_responses=not args.no_time, reductions=not args.no_reductions)
+    if args.report:
+        _check_report_dir(args.report)
     paths = _paths(args)
     checks = []
     import contextlib
@@ -67,14 +97,18 @@ def _cmd(args):
         for c in checks:
             for v in c.verdicts:
                 from crosscheck.compare import CASES
+                if v.skipped:
+                    print(f"SKIP  {v.name:58s} {v.skipped}")
+                    continue
                 mark = "PASS" if v.passed else "FAIL"
                 sense = CASES[v.case].sense if v.case in CASES else "max"
                 print(f"{mark}  {v.name:58s} {v.value:.4g} "
                       f"({'<=' if sense == 'max' else '>='} {v.tolerance:g})")
             for n in c.notes:
                 print(f"      note: {n}")
-        print(f"{sum(v.passed for c in checks for v in c.verdicts)} of "
-              f"{sum(len(c.verdicts) for c in checks)} cases passed")
+        n = doc["counts"]
+        print(f"{n['passed']} of {sum(len(c.verdicts) for c in checks)} cases passed, "
+              f"{n['failed']} failed, {n['skipped']} skipped")
     return 0 if doc["passed"] else 1
 
 
@@ -86,7 +120,12 @@ def register(subparsers):
     p.add_argument("--model", metavar="PATH",
                    help="model TOML file (default: the bundled UFCMT)")
     p.add_argument("--examples", action="store_true",
-                   help="also check every bundled example model (after --model or the UFCMT)")
+                   help="also check every bundled example model (after --model or the "
+                        "UFCMT), and the turned variant of each (as --turned)")
+    p.add_argument("--turned", action="store_true",
+                   help="also check the model turned by 0.7 rad about (1, 2, 3): full "
+                        "inertia tensors, turned hinge frames, oblique beams "
+                        "(crosscheck.variants)")
     p.add_argument("--report", metavar="DIR", help="write DIR/crosscheck.html")
     p.add_argument("--fmax", type=float, default=1200.0,
                    help="band of the modal comparison [Hz] (default 1200)")

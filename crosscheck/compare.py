@@ -12,7 +12,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-__all__ = ["Case", "Verdict", "CASES", "verdict", "modal_verdicts"]
+__all__ = ["Case", "Verdict", "CASES", "verdict", "skipped_verdict", "modal_verdicts"]
 
 
 @dataclass(frozen=True)
@@ -76,6 +76,10 @@ class Verdict:
         The case's reason for its tolerance.
     details : dict
         Per-mode or per-order numbers, settings, notes (JSON-able).
+    skipped : str
+        Why the case could not be run on this model ("" when it ran).  A skipped case
+        has ``passed`` False and ``value`` nan: it did not pass, it is not a failure
+        either; it is listed, never left out.
     """
 
     model: str
@@ -89,6 +93,16 @@ class Verdict:
     max_rel_error: float
     reason: str
     details: dict = field(default_factory=dict)
+    skipped: str = ""
+
+    @property
+    def failed(self) -> bool:
+        """Ran and missed its tolerance (a skipped case has not failed)."""
+        return not self.passed and not self.skipped
+
+    @property
+    def status(self) -> str:
+        return "skipped" if self.skipped else ("passed" if self.passed else "failed")
 
     @property
     def name(self) -> str:
@@ -97,6 +111,7 @@ class Verdict:
     def as_json(self) -> dict:
         d = asdict(self)
         d["name"] = self.name
+        d["status"] = self.status
         return d
 
 
@@ -109,6 +124,15 @@ def verdict(case: Case, model: str, value: float, *, max_abs_error=float("nan"),
                    case.reason, dict(details or {}))
 
 
+def skipped_verdict(case: Case, model: str, why: str, details=None) -> Verdict:
+    """The verdict of a case that cannot run on this model, with the reason."""
+    if not why:
+        raise ValueError(f"case {case.name}: a skipped case needs its reason")
+    nan = float("nan")
+    return Verdict(model, case.name, case.engine, case.metric, nan, case.tolerance,
+                   False, nan, nan, case.reason, dict(details or {}), why)
+
+
 #: The cases, each with its tolerance and the reason for it.
 CASES = {
     "frequencies": Case(
@@ -118,6 +142,25 @@ CASES = {
         "issue 10 target (0.5 %) once the mesh has converged: the linear geometrically "
         "exact beam converges as h^2 (the table shows it); rigid bodies and hinges are "
         "exact in both engines, where the difference is round-off (< 1e-6)"),
+    "frequencies_rigid": Case(
+        "frequencies_rigid", "exudyn",
+        "max |f_exudyn / f_mstmm - 1| over the modes <= f_max, model without beams [-]",
+        1e-4,
+        "a model of rigid bodies and elastic hinges has no discretisation in either "
+        "engine: both solve the same M, K exactly, and the difference is exudyn's "
+        "numerical differentiation of the spring forces (central differences, measured "
+        "<= 2e-6 on the examples turned by 0.7 rad) and MSTMM's root tolerance; 1e-4 "
+        "still catches a 1 % mass or stiffness error on any body (0.5 % in frequency)"),
+    "numerics": Case(
+        "numerics", "exudyn",
+        "exudyn's own estimate of the error its numerical differentiation leaves in the "
+        "frequencies (crosscheck.modal.step_error: solutions at half and twice the step), "
+        "as a share of the model's frequency tolerance [-]",
+        0.2,
+        "a reference must be far more accurate than the tolerance it judges by: with "
+        "exudyn's default forward step (relativeEpsilon 1e-7) the UFCMT turned by 0.7 rad "
+        "moved by 0.23 %, half of the 0.5 % budget, and the unturned model did not show "
+        "it; at most a fifth of the budget leaves the comparison meaningful"),
     "mesh_convergence": Case(
         "mesh_convergence", "exudyn",
         "exudyn's own Richardson estimate of its remaining frequency error at the finest "
@@ -152,9 +195,11 @@ CASES = {
         "frf_full", "control",
         "max channel error of the full modal state space (python-control) against the "
         "MSTMM direct FRF, displacement outputs, 0-1.5 kHz [-]",
-        0.01, "the FMU's model (modes up to its cut-off and the static residual) must "
-        "reproduce the direct solution; acceleration outputs are reported, not judged: "
-        "their missing residual -omega^2 R u is the known limit of docs/fmu.md"),
+        0.01, "a consistency check, not an independent one (both sides come from MSTMM): "
+        "the modal state space that the FMU runs and python-control reduces (modes up to "
+        "its cut-off and the static residual) must reproduce MSTMM's direct "
+        "transfer-matrix solution; acceleration outputs are reported, not judged: their "
+        "missing residual -omega^2 R u is the known limit of docs/fmu.md"),
     "balred_order": Case(
         "balred_order", "control",
         "FRF error of balanced truncation (control.balred) at the smallest order that "
@@ -166,26 +211,54 @@ CASES = {
         "FRF error of modal truncation with static correction (control.modred matchdc) "
         "at the smallest number of modes that meets the tolerance, against the MSTMM "
         "direct FRF, displacement outputs [-]",
-        0.02, "as balred_order (the full number of modes counts: a model whose every "
-        "mode participates cannot be truncated); this order sets the recommended FMU "
-        "f_max"),
+        0.02, "as balred_order; this order sets the recommended FMU f_max.  A model on "
+        "which only the full modal model meets it has no truncation to judge: the case "
+        "is then skipped with that reason (its error is frf_full's)"),
 }
 
 
+def _pairing(ref, ex):
+    """Pairs (i_ref, j_ex) of modes compared: by index when both engines have the same
+    number of modes in the band, otherwise every MSTMM mode with the exudyn mode of the
+    largest MAC (a missing or extra mode then does not shift every pair after it)."""
+    from crosscheck.modal import mac_matrix
+    if len(ref) == len(ex):
+        return list(range(len(ref))), list(range(len(ex))), "by index"
+    if not len(ref) or not len(ex):
+        return [], [], "none"
+    M = mac_matrix(ref.shapes, ex.shapes)
+    return list(range(len(ref))), [int(j) for j in M.argmax(1)], "largest MAC"
+
+
 def modal_verdicts(model: str, study) -> list:
-    """Verdicts of the frequency, mode-count and MAC cases for a convergence study."""
+    """Verdicts of the frequency, numerics, mode-count and MAC cases for a convergence
+    study.  A model without beams is judged by ``frequencies_rigid`` (nothing is
+    discretised), one with beams by ``frequencies`` at the finest mesh."""
     from crosscheck.modal import paired_mac
     ref, ex = study.mstmm, study.finest
-    n = min(len(ref), len(ex))
-    rel = np.abs(ex.frequencies_hz[:n] / ref.frequencies_hz[:n] - 1.0) if n else np.zeros(0)
-    ab = np.abs(ex.frequencies_hz[:n] - ref.frequencies_hz[:n]) if n else np.zeros(0)
+    I, J, how = _pairing(ref, ex)
+    n = len(I)
+    fr, fe = ref.frequencies_hz[I], ex.frequencies_hz[J]
+    rel = np.abs(fe / fr - 1.0) if n else np.zeros(0)
+    ab = np.abs(fe - fr) if n else np.zeros(0)
     mesh = study.meshes[-1]
-    settings = {"beam_elements": mesh, "meshes": list(study.meshes),
+    settings = {"beam_elements": mesh, "meshes": list(study.meshes), "pairing": how,
                 **{k: v for k, v in ex.settings.items() if k != "solver"}}
-    out = [verdict(CASES["frequencies"], model, rel.max() if n else 0.0,
+    case = CASES["frequencies"] if study.meshes != (0,) else CASES["frequencies_rigid"]
+    out = [verdict(case, model, rel.max() if n else 0.0,
                    max_abs_error=ab.max() if n else 0.0, max_rel_error=rel.max() if n else 0.0,
                    details={"mstmm_hz": ref.frequencies_hz.tolist(),
-                            "exudyn_hz": ex.frequencies_hz.tolist(), **settings})]
+                            "exudyn_hz": ex.frequencies_hz.tolist(),
+                            "paired_exudyn_modes": [j + 1 for j in J], **settings})]
+    err = float(study.step_error)
+    out.append(verdict(CASES["numerics"], model, err / case.tolerance,
+                       max_abs_error=float("nan"), max_rel_error=err,
+                       details={"step_error": err,
+                                "frequency_tolerance": case.tolerance,
+                                "relative_epsilon": ex.settings.get("relative_epsilon"),
+                                "checked_epsilons": [c.settings.get("relative_epsilon")
+                                                     for c in study.step_checks],
+                                "differences": ex.settings.get("differences")}))
     rich = study.richardson()
     last_change = 0.0                        # |f_N - f_M| of the last two meshes [Hz]
     if len(study.exudyn) > 1 and len(study.exudyn[-1]) == len(study.exudyn[-2]):
@@ -200,12 +273,23 @@ def modal_verdicts(model: str, study) -> list:
                                                for x in rich],
                                 "adaptive": study.adaptive}))
     dn = abs(len(ex) - len(ref))
-    out.append(verdict(CASES["mode_count"], model, dn, max_abs_error=dn,
-                       max_rel_error=dn / max(len(ref), 1),
-                       details={"mstmm": len(ref), "exudyn": len(ex)}))
-    mac = paired_mac(ref, ex)
+    separated = bool(ex.settings.get("rigid_separated", True))
+    # rigid-body modes that do not stand apart from the lowest elastic one cannot be
+    # counted: the count then fails whatever the difference
+    out.append(verdict(CASES["mode_count"], model, dn if separated else float("nan"),
+                       max_abs_error=dn, max_rel_error=dn / max(len(ref), 1),
+                       details={"mstmm": len(ref), "exudyn": len(ex),
+                                "rigid_body_modes": ex.settings.get("rigid_body_modes"),
+                                "largest_rigid_hz": ex.settings.get("largest_rigid_hz"),
+                                "rigid_separated": separated}))
+    if how == "by index":
+        mac = paired_mac(ref, ex)
+    else:
+        from crosscheck.modal import mac_matrix
+        M = mac_matrix(ref.shapes, ex.shapes) if n else np.zeros((0, 0))
+        mac = M[I, J] if n else np.zeros(0)
     out.append(verdict(CASES["mac"], model, mac.min() if mac.size else 1.0,
                        max_abs_error=(1 - mac).max() if mac.size else 0.0,
                        max_rel_error=(1 - mac).max() if mac.size else 0.0,
-                       details={"diagonal_mac": mac.tolist()}))
+                       details={"diagonal_mac": mac.tolist(), "pairing": how}))
     return out

@@ -35,7 +35,8 @@ import numpy as np
 
 from mstmm.elements import GROUND, Beam, Hinge, RigidBody
 
-__all__ = ["ExudynSettings", "ExudynModel", "build_exudyn_model", "exudyn_version"]
+__all__ = ["ExudynSettings", "ExudynModel", "build_exudyn_model", "exudyn_version",
+           "simulation_settings", "signed_epsilons"]
 
 
 def exudyn_version() -> str:
@@ -76,6 +77,20 @@ class ExudynSettings:
         ``D = beta K`` of the whole structure.
     beta : float  [s]
         Stiffness-proportional damping coefficient for ``damping="rayleigh"``.
+    relative_epsilon : float
+        exudyn builds the stiffness matrix by numerical differentiation of the forces of
+        the spring-dampers and beams, with the step ``relative_epsilon *
+        max(minimumCoordinateSize = 0.01, |q|)``.  exudyn's default 1e-7 is too small for
+        a model whose frames are turned away from the global axes: on the UFCMT turned by
+        0.7 rad the round-off of the stiff hinges moved the soft modes by 0.23 % (3.2 % at
+        1e-8), while 1e-4 moves them by 1.3 % by truncation (forward differences;
+        measured, docs/crosscheck.md).  1e-5 with central differences keeps the turned
+        model within 8.3e-5 of the unturned one at 4-16 elements per beam (4.5e-4 at 64).
+    central_differences : bool
+        Judge exudyn's eigenvalues as the mean of a solution with ``+relative_epsilon``
+        and one with ``-relative_epsilon``: each forward difference is first-order
+        accurate in the step with opposite first-order errors, their mean second-order
+        (:func:`crosscheck.modal.exudyn_modes`, :meth:`ExudynModel.stiffness_matrix`).
     """
 
     beam_elements: int = 8
@@ -84,6 +99,8 @@ class ExudynSettings:
     flake_mass: float = 0.0
     damping: str = "model"
     beta: float = 0.0
+    relative_epsilon: float = 1e-5
+    central_differences: bool = True
 
     def __post_init__(self):
         if int(self.beam_elements) != self.beam_elements or self.beam_elements < 1:
@@ -98,6 +115,48 @@ class ExudynSettings:
                              f"{self.damping!r}")
         if self.beta < 0:
             raise ValueError(f"beta must be >= 0, got {self.beta}")
+        if not (np.isfinite(self.relative_epsilon) and 0 < self.relative_epsilon < 1e-2):
+            raise ValueError(f"relative_epsilon must be in (0, 1e-2), got "
+                             f"{self.relative_epsilon}")
+
+    @property
+    def epsilons(self) -> tuple:
+        """The signed relative steps of the differentiations to run (and average)."""
+        e = float(self.relative_epsilon)
+        return (e, -e) if self.central_differences else (e,)
+
+
+def simulation_settings(relative_epsilon: float):
+    """exudyn SimulationSettings for a Jacobian or an eigen solve: quiet, no solution
+    file, and the numerical differentiation step ``relative_epsilon`` (may be negative:
+    a backward difference, see :func:`signed_epsilons`)."""
+    import exudyn as exu
+    sim = exu.SimulationSettings()
+    sim.staticSolver.verboseMode = 0
+    # no solution/coordinatesSolution.txt in the user's working directory
+    sim.solution.file.write = False
+    sim.linearSolver.ignoreSingularJacobian = True
+    with signed_epsilons():
+        sim.staticSolver.newton.numericalDifferentiation.relativeEpsilon = \
+            float(relative_epsilon)
+    return sim
+
+
+class signed_epsilons:
+    """Context in which exudyn accepts a negative ``relativeEpsilon`` (a backward
+    difference): exudyn's parameter range check refuses it, its differentiation does
+    not need it positive (``q + eps max(c, |q|)``, divided by the same signed step)."""
+
+    def __enter__(self):
+        import exudyn as exu
+        self._old = exu.special.exceptions.parameterRangeChecks
+        exu.special.exceptions.parameterRangeChecks = False
+        return self
+
+    def __exit__(self, *exc):
+        import exudyn as exu
+        exu.special.exceptions.parameterRangeChecks = self._old
+        return False
 
 
 @dataclass
@@ -171,21 +230,22 @@ class ExudynModel:
 
     def stiffness_matrix(self) -> np.ndarray:
         """exudyn's own tangent stiffness of the ODE2 coordinates at the reference,
-        ``-d(f)/dq`` (the static solver's Jacobian, as ``ComputeODE2Eigenvalues``)."""
+        ``-d(f)/dq`` (the static solver's Jacobian, as ``ComputeODE2Eigenvalues``), by
+        the differences of :attr:`ExudynSettings.epsilons` (central: the mean of the
+        forward and the backward difference)."""
         import exudyn as exu
-        sim = exu.SimulationSettings()
-        sim.staticSolver.verboseMode = 0
-        # no solution/coordinatesSolution.txt in the user's working directory
-        sim.solutionSettings.writeSolutionToFile = False
-        sim.linearSolverSettings.ignoreSingularJacobian = True
-        solver = exu.MainSolverStatic()
-        solver.InitializeSolver(self.mbs, sim)
-        n = solver.GetODE2size()
-        solver.ComputeJacobianODE2RHS(self.mbs, scalarFactor_ODE2=-1,
-                                      scalarFactor_ODE2_t=0, scalarFactor_ODE1=0)
-        K = np.array(solver.GetSystemJacobian())[:n, :n]
-        solver.FinalizeSolver(self.mbs, sim)
-        return K
+        out = []
+        for eps in self.settings.epsilons:
+            sim = simulation_settings(eps)
+            solver = exu.MainSolverStatic()
+            with signed_epsilons():
+                solver.InitializeSolver(self.mbs, sim)
+                n = solver.GetODE2size()
+                solver.ComputeJacobianODE2RHS(self.mbs, scalarFactor_ODE2=-1,
+                                              scalarFactor_ODE2_t=0, scalarFactor_ODE1=0)
+                out.append(np.array(solver.GetSystemJacobian())[:n, :n])
+                solver.FinalizeSolver(self.mbs, sim)
+        return sum(out) / len(out)
 
     def add_rayleigh_damping(self, beta: float, base_acceleration=None) -> None:
         """Stiffness-proportional damping ``D = beta K`` of the whole structure, with

@@ -25,10 +25,13 @@ def _plt():
 
 
 def _verdicts(sec, check):
-    rows = [[v.case, v.engine, v.metric, v.value, v.tolerance, v.passed, v.reason]
+    rows = [[v.case, v.engine, v.metric, v.value, v.tolerance, v.status,
+             v.reason if not v.skipped else f"skipped: {v.skipped}"]
             for v in check.verdicts]
-    sec.table(["case", "engine", "metric", "value", "tolerance", "passed", "reason"], rows,
-              caption=f"{check.model}: verdicts", passed=[v.passed for v in check.verdicts])
+    sec.table(["case", "engine", "metric", "value", "tolerance", "status",
+               "reason (or why skipped)"], rows,
+              caption=f"{check.model}: verdicts",
+              passed=[None if v.skipped else v.passed for v in check.verdicts])
 
 
 def _frequencies(sec, check):
@@ -270,17 +273,20 @@ def build_report(checks, options=None):
                  subtitle="MSTMM against exudyn (independent multibody model generated "
                           "from the same model file), the FMU in FMPy and python-control")
     summary = rep.section("Summary")
-    rows = [[c.model, sum(v.passed for v in c.verdicts), len(c.verdicts), c.passed,
+    rows = [[c.model, sum(v.passed for v in c.verdicts),
+             sum(bool(v.skipped) for v in c.verdicts), len(c.verdicts), c.passed,
              c.timings.get("modal_s"), c.timings.get("time_s"), c.timings.get("reduction_s")]
             for c in checks]
     n_pass = sum(r[1] for r in rows)
-    n_all = sum(r[2] for r in rows)
+    n_skip = sum(r[2] for r in rows)
+    n_all = sum(r[3] for r in rows)
     wall = sum(sum(v for v in c.timings.values() if v) for c in checks)
-    rows.append(["all", n_pass, n_all, n_pass == n_all, None, None, None])
-    summary.table(["model", "passed", "cases", "all passed", "modal [s]", "time resp. [s]",
-                   "reductions [s]"], rows,
+    rows.append(["all", n_pass, n_skip, n_all, all(c.passed for c in checks), None, None,
+                 None])
+    summary.table(["model", "passed", "skipped", "cases", "none failed", "modal [s]",
+                   "time resp. [s]", "reductions [s]"], rows,
                   caption=f"verdicts by model (wall times; {wall:.0f} s of analyses in all)",
-                  passed=[r[3] for r in rows])
+                  passed=[r[4] for r in rows])
     speed = []
     for c in checks:
         st = c.study
@@ -349,8 +355,15 @@ def build_report(checks, options=None):
     rep.setting("exudyn beam", f"ObjectBeamGeometricallyExact, shear factor "
                                f"{s.shear_factor:g}, bending rotary inertia factor "
                                f"{s.rotary_factor:g}")
-    rep.setting("exudyn eigen solver", "ComputeODE2Eigenvalues, dense eigh, SVD null-space "
-                                       "projection, numerical Jacobian (relative eps 1e-7)")
+    rep.setting("exudyn eigen solver",
+                "ComputeODE2Eigenvalues, dense eigh, SVD null-space projection, numerical "
+                f"Jacobian with relative step {s.relative_epsilon:g}, "
+                + ("central differences (mean of the solutions at +/- the step)"
+                   if s.central_differences else "forward differences")
+                + "; its error estimated at half and twice the step (numerics case)")
+    rep.setting("turned variants (--examples, --turned)",
+                "the model turned by 0.7 rad about (1, 2, 3) through its centre "
+                "(crosscheck.variants)")
     rep.setting("exudyn time integration", "generalized-alpha (Arnold-Bruls), step and "
                                            "mesh per model from the predicted differences "
                                            "(each model's time-response section)")

@@ -20,7 +20,7 @@ from mstmm.elements import Beam, RigidBody
 from crosscheck.exudyn_model import ExudynSettings, build_exudyn_model
 
 __all__ = ["ModeSet", "sample_points", "mstmm_modes", "exudyn_modes", "mac_matrix",
-           "paired_mac", "ConvergenceStudy", "convergence_study", "MESH_SEQUENCE",
+           "paired_mac", "ConvergenceStudy", "convergence_study", "step_error", "MESH_SEQUENCE",
            "MESH_CONVERGED", "MIN_MESHES"]
 
 #: beam sample points per beam for the MAC (including both ends)
@@ -85,7 +85,8 @@ def sample_points(system) -> list:
     ``kind`` is ``"translation"`` (3 coordinates) or ``"rotation"`` (3 coordinates,
     rotation times ``system.length_scale``).  Rigid bodies contribute their centre of
     mass (translation and rotation; massless flakes are skipped), beams
-    :data:`BEAM_SAMPLES` equidistant points on their axis (translation).
+    :data:`BEAM_SAMPLES` equidistant points on their axis, both ends included
+    (translation and rotation of the section).
     """
     out = []
     for b in system.bodies:
@@ -134,28 +135,48 @@ def exudyn_modes(system, fmax_hz: float, settings: Optional[ExudynSettings] = No
 
     The system is undamped (``damping="none"``); constraints (the rigid directions of
     hinges) are projected out by exudyn's SVD null-space projection.  exudyn builds the
-    stiffness matrix by numerical differentiation of the forces (relative perturbation
-    of the static solver's default ``numericalDifferentiation`` settings).  The lowest
-    ``rigid_body_modes`` eigenvalues (6 per free-floating part, numerically near zero but
-    not exactly zero) are left out, as MSTMM leaves them out.
+    stiffness matrix by numerical differentiation of the forces; the step is
+    :attr:`ExudynSettings.relative_epsilon`, and with ``central_differences`` the
+    eigenvalues are the mean of a solution with the forward and one with the backward
+    difference (sorted, so a pair of near-repeated modes shares the mean of its two
+    values; the shapes are the forward solution's).  The lowest ``rigid_body_modes``
+    eigenvalues (6 per free-floating part of the model's topology, numerically near zero
+    but not exactly zero) are left out, as MSTMM leaves them out; the settings record
+    the largest one left out and whether it lies below 1 % of the lowest one kept.
+
+    exudyn's own estimate of the error the differentiation leaves is
+    :func:`step_error` (the convergence study runs it at the finest mesh).
 
     Runs on one BLAS thread (``mstmm._blas.single_threaded``): on this shared 2-core
     machine OpenBLAS's spinning threads made the dense solution of the cantilever at 128
     elements per beam take 5.3 s instead of 0.93 s under load (measured).
     """
     import dataclasses
+    from crosscheck.exudyn_model import signed_epsilons, simulation_settings
     settings = dataclasses.replace(settings or ExudynSettings(), damping="none")
     if rigid_body_modes is None:
         rigid_body_modes = 6 * sum(1 for b in system.topology.boundaries
                                    if b.kind == "root_free")
     t0 = time.perf_counter()
     model = build_exudyn_model(system, settings)
-    ev, vec = model.mbs.ComputeODE2Eigenvalues(convert2Frequencies=False,
-                                               useAbsoluteValues=True)
-    ev = np.asarray(ev, float)
-    vec = np.asarray(vec, float)
-    order = np.argsort(ev)
-    ev, vec = ev[order][rigid_body_modes:], vec[:, order][:, rigid_body_modes:]
+
+    def solve(epsilons):
+        evs, vec = [], None
+        for eps in epsilons:
+            with signed_epsilons():
+                ev, v = model.mbs.ComputeODE2Eigenvalues(
+                    simulationSettings=simulation_settings(eps),
+                    convert2Frequencies=False, useAbsoluteValues=True)
+            ev, v = np.asarray(ev, float), np.asarray(v, float)
+            order = np.argsort(ev)
+            evs.append(ev[order])
+            if vec is None:
+                vec = v[:, order]
+        return np.mean(evs, axis=0), vec
+
+    ev, vec = solve(settings.epsilons)
+    dropped = np.sqrt(np.abs(ev[:rigid_body_modes])) / (2 * np.pi)
+    ev, vec = ev[rigid_body_modes:], vec[:, rigid_body_modes:]
     f = np.sqrt(np.abs(ev)) / (2 * np.pi)
     keep = f <= fmax_hz
     higher = f[(f > fmax_hz) & (f <= fmax_higher_hz)] if fmax_higher_hz else np.zeros(0)
@@ -166,15 +187,22 @@ def exudyn_modes(system, fmax_hz: float, settings: Optional[ExudynSettings] = No
         T = model.point_rows(body, at, kind)
         rows.append(L * T if kind == "rotation" else T)
     P = np.vstack(rows) if rows else np.zeros((0, model.n_ode2))
-    return ModeSet("exudyn", f, P @ vec, time.perf_counter() - t0,
-                   {"solver": "exudyn ComputeODE2Eigenvalues (dense scipy eigh, SVD "
-                              "null-space projection of the constraints)",
-                    "beam_elements": settings.beam_elements,
-                    "shear_factor": settings.shear_factor,
-                    "rotary_factor": settings.rotary_factor,
-                    "n_ode2": model.n_ode2, "n_constraints": model.n_ae,
-                    "build_s": model.build_s, "fmax_hz": float(fmax_hz),
-                    "fmax_higher_hz": float(fmax_higher_hz or fmax_hz)}, higher)
+    largest_dropped = float(dropped.max()) if dropped.size else 0.0
+    out = {"solver": "exudyn ComputeODE2Eigenvalues (dense scipy eigh, SVD "
+                     "null-space projection of the constraints)",
+           "beam_elements": settings.beam_elements,
+           "shear_factor": settings.shear_factor,
+           "rotary_factor": settings.rotary_factor,
+           "relative_epsilon": settings.relative_epsilon,
+           "differences": "central" if settings.central_differences else "forward",
+           "rigid_body_modes": int(rigid_body_modes),
+           "largest_rigid_hz": largest_dropped,
+           "rigid_separated": bool(not dropped.size or
+                                   (f.size == 0 or largest_dropped < 0.01 * f[0])),
+           "n_ode2": model.n_ode2, "n_constraints": model.n_ae,
+           "build_s": model.build_s, "fmax_hz": float(fmax_hz),
+           "fmax_higher_hz": float(fmax_higher_hz or fmax_hz)}
+    return ModeSet("exudyn", f, P @ vec, time.perf_counter() - t0, out, higher)
 
 
 def mac_matrix(A: np.ndarray, B: np.ndarray) -> np.ndarray:
@@ -227,12 +255,19 @@ class ConvergenceStudy:
     adaptive : bool
         The meshes were chosen by the convergence rule (:data:`MESH_SEQUENCE`, stop at
         the first converged mesh after :data:`MIN_MESHES`), not given.
+    step_error : float
+        exudyn's numerical-differentiation error estimate at the finest mesh
+        (:func:`step_error`; nan: not measured, or the number of modes changed).
+    step_checks : tuple of ModeSet
+        The finest mesh solved with half and with twice the step.
     """
 
     mstmm: ModeSet
     meshes: tuple
     exudyn: tuple
     adaptive: bool = False
+    step_error: float = float("nan")
+    step_checks: tuple = ()
 
     def rel_errors(self) -> np.ndarray:
         """Relative frequency errors, shape (n_meshes, n_mstmm_modes); nan where exudyn
@@ -277,6 +312,28 @@ class ConvergenceStudy:
         return self.exudyn[self.meshes.index(n)] if n in self.meshes else None
 
 
+def step_error(at_h: ModeSet, at_half: ModeSet, at_double: ModeSet,
+               central: bool = True) -> float:
+    """exudyn's own estimate of the error its numerical differentiation leaves in the
+    frequencies solved at step ``h``, from solutions at ``h/2`` and ``2h``: the largest
+    over the band of the truncation estimate ``|f(2h) - f(h)| / (2^p - 1)`` (Richardson,
+    ``p = 2`` for central, 1 for forward differences) and the change ``|f(h/2) - f(h)|``
+    (round-off grows as the step shrinks, so this change is at least the round-off at
+    ``h``), relative to ``f(h)``.  nan when the number of modes in the band differs.
+    Measured on the UFCMT turned by 0.7 rad: the central error grows as h^2 above
+    1e-5 (8.3e-5, 7.3e-4, 8.3e-3 at 1e-5, 3e-5, 1e-4) and round-off takes over below."""
+    n = len(at_h)
+    if len(at_half) != n or len(at_double) != n:
+        return float("nan")
+    if n == 0:
+        return 0.0
+    f = at_h.frequencies_hz
+    p = 2 if central else 1
+    trunc = np.abs(at_double.frequencies_hz - f) / (2.0 ** p - 1.0)
+    rnd = np.abs(at_half.frequencies_hz - f)
+    return float(np.max(np.maximum(trunc, rnd) / f))
+
+
 def convergence_study(system, fmax_hz: float, meshes: Optional[Sequence[int]] = None,
                       settings: Optional[ExudynSettings] = None, modal=None,
                       progress=None, fmax_higher_hz: Optional[float] = 2000.0
@@ -306,12 +363,20 @@ def convergence_study(system, fmax_hz: float, meshes: Optional[Sequence[int]] = 
     runs, done = [], []
     for n in meshes:
         s = dataclasses.replace(settings, beam_elements=max(n, 1))
-        runs.append(exudyn_modes(system, fmax_hz, s, ref.settings["rigid_body_modes"],
-                                 fmax_higher_hz))
+        # the rigid-body count comes from the model's topology, not from MSTMM
+        runs.append(exudyn_modes(system, fmax_hz, s, None, fmax_higher_hz))
         done.append(n)
         if progress is not None:
             progress()
         if adaptive and len(done) >= MIN_MESHES and \
                 ConvergenceStudy(ref, tuple(done), tuple(runs)).converged:
             break
-    return ConvergenceStudy(ref, tuple(done), tuple(runs), adaptive)
+    # exudyn's differentiation error at the finest mesh: the same solve at half and at
+    # twice the step
+    fine, checks = runs[-1], []
+    for factor in (0.5, 2.0):
+        s = dataclasses.replace(settings, beam_elements=max(done[-1], 1),
+                                relative_epsilon=settings.relative_epsilon * factor)
+        checks.append(exudyn_modes(system, fmax_hz, s, None, None))
+    error = step_error(fine, *checks, central=settings.central_differences)
+    return ConvergenceStudy(ref, tuple(done), tuple(runs), adaptive, error, tuple(checks))

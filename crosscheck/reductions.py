@@ -305,9 +305,10 @@ def reduction_study(system, options: Optional[ReductionOptions] = None,
 
 
 def reduction_verdicts(model: str, st: ReductionStudy) -> list:
-    from crosscheck.compare import CASES, verdict
+    from crosscheck.compare import CASES, skipped_verdict, verdict
     if st.skipped:
-        return []
+        return [skipped_verdict(CASES[k], model, st.skipped)
+                for k in ("frf_full", "balred_order", "modal_order")]
     out = [verdict(CASES["frf_full"], model, st.full_vs_direct,
                    max_abs_error=float(np.abs(st.H_full - st.H_direct).max()),
                    max_rel_error=st.full_vs_direct,
@@ -317,6 +318,18 @@ def reduction_verdicts(model: str, st: ReductionStudy) -> list:
     for key, rec, table, H in (("balred_order", st.recommended_balanced, st.balanced,
                                 st.H_balanced),
                                ("modal_order", st.recommended_modes, st.modal, st.H_modal)):
+        if key == "modal_order" and rec is not None and rec == st.settings["full_modes"]:
+            # only the full modal model meets the tolerance: there is no truncation to
+            # judge (every mode participates, e.g. a rigid body on six springs driven in
+            # every direction); said, not passed
+            out.append(skipped_verdict(
+                CASES[key], model,
+                f"no modal truncation meets the tolerance: every one of the "
+                f"{rec} modes up to {st.settings['fmax_modes_hz']:g} Hz participates "
+                f"(the full modal model's error is frf_full)",
+                {"recommended": rec, "full_states": st.n_states,
+                 "errors_vs_direct": {int(k): v[1] for k, v in table.items()}}))
+            continue
         val = table[rec][1] if rec is not None else float("inf")
         # largest |H_r - H_direct| of the displacement channels [m/N or m/(m/s^2)]
         ab = float(np.abs(H[:, rows] - st.H_direct[:, rows]).max()) if H is not None \

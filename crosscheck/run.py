@@ -61,7 +61,8 @@ class ModelCheck:
 
     @property
     def passed(self) -> bool:
-        return all(v.passed for v in self.verdicts)
+        """No case failed (skipped cases, each with its reason, do not fail a model)."""
+        return not any(v.failed for v in self.verdicts)
 
 
 def steps_for(options: Options) -> int:

@@ -344,7 +344,7 @@ def run_exudyn(system, case: LoadCase, output, options: TimeOptions, beta: float
     ti.newton.residualMode = 1
     ti.newton.relativeTolerance = options.newton_tolerance
     ti.newton.absoluteTolerance = options.newton_tolerance
-    sim.solutionSettings.writeSolutionToFile = False
+    sim.solution.file.write = False
     sim.solutionSettings.sensorsWritePeriod = options.dt
     sim.displayComputationTime = False
     sim.displayStatistics = False
@@ -509,11 +509,60 @@ def four_way(system, path=None, options: Optional[TimeOptions] = None,
 
 
 # ---------------------------------------------------------------------- verdicts
+#: what agreement between each pair of engines shows.  Only exudyn is independent of
+#: MSTMM: the FMU, the library's modal superposition and python-control all integrate
+#: the state space of ``mstmm.response.modal_state_space`` (the FMU builds it from the
+#: model file in its own process), so their agreement checks the time stepping and the
+#: FMU's packaging, not the model
+PAIR_CHECKS = {
+    "exudyn": "independent: exudyn's own mass and stiffness from the same model file, "
+              "all its modes, generalised-alpha integration",
+    "fmu-mstmm": "not independent (same modal state space): the FMU's packaging, FMI "
+                 "stepping and input handling against the library",
+    "fmu-control": "not independent (same modal state space): the FMU's stepping "
+                   "against python-control's integration",
+    "mstmm-control": "not independent (same modal state space): the library's exact "
+                     "step recursion against python-control's integration",
+}
+
+
+def pair_check(a: str, b: str) -> str:
+    """What the agreement of engines ``a`` and ``b`` shows (:data:`PAIR_CHECKS`)."""
+    return PAIR_CHECKS["exudyn"] if "exudyn" in (a, b) else PAIR_CHECKS[f"{a}-{b}"]
+
+
 def time_verdicts(model: str, fw: FourWay) -> list:
-    from crosscheck.compare import CASES, verdict
+    """One verdict per load case and pair of engines; skipped verdicts (with the
+    reason) for the load cases the model cannot run."""
+    from crosscheck.compare import CASES, skipped_verdict, verdict
     out = []
-    if fw.skipped:
-        return out
+    run = {c.name for c in fw.cases}
+    for name, key in (("cutting force", "time_force"), ("ground acceleration",
+                                                       "time_ground")):
+        if name in run:
+            continue
+        why = fw.skipped or next((n for n in fw.notes if name.split()[0] in n), "") or \
+            f"the model has no {'force' if key == 'time_force' else 'base-acceleration'}" \
+            " input"
+        for a, b in fw.pairs():
+            c = dataclasses.replace(CASES[key], engine=f"{a}-{b}")
+            out.append(skipped_verdict(c, model, why, {"checks": pair_check(a, b)}))
+    for case in fw.cases:
+        key = "time_force" if case.name == "cutting force" else "time_ground"
+        for a, b in fw.pairs():
+            c = dataclasses.replace(CASES[key], engine=f"{a}-{b}")
+            ya, yb = fw.y[case.name][a], fw.y[case.name][b]
+            w = case.time >= fw.options.window_start
+            ab = float(np.max(np.abs(ya[w] - yb[w])))
+            v = fw.nrms(case.name, a, b)
+            out.append(verdict(c, model, v, max_abs_error=ab,
+                               max_rel_error=ab / max(np.max(np.abs(yb[w])), 1e-300),
+                               details={"output": fw.output, "input": case.input,
+                                        "checks": pair_check(a, b),
+                                        "independent": "exudyn" in (a, b),
+                                        **fw.settings,
+                                        "elapsed_s": fw.elapsed[case.name]}))
+    return out
     for case in fw.cases:
         key = "time_force" if case.name == "cutting force" else "time_ground"
         for a, b in fw.pairs():

@@ -22,22 +22,68 @@ from crosscheck.compare import CASES, modal_verdicts
 from crosscheck.exudyn_model import ExudynSettings, build_exudyn_model
 from crosscheck.modal import MESH_CONVERGED, MIN_MESHES, convergence_study, exudyn_modes, \
     mstmm_modes, paired_mac
+from crosscheck.variants import turned_system
 
 FMAX_HZ = 1200.0
 MODELS = [*list_examples(), default_model_path()]
 
 
+@pytest.mark.parametrize("turned", [False, True], ids=["as-built", "turned"])
 @pytest.mark.parametrize("path", MODELS, ids=lambda p: p.stem)
-def test_cases_pass_on_every_model(path):
+def test_cases_pass_on_every_model(path, turned):
+    """Every model, as built along the global axes and turned by 0.7 rad about (1, 2, 3)
+    (full inertia tensors, turned hinge frames, oblique beams: crosscheck.variants)."""
     system = load_model(path)
+    if turned:
+        system = turned_system(system)
     study = convergence_study(system, FMAX_HZ)
     verdicts = modal_verdicts(path.stem, study)
-    assert {v.case for v in verdicts} == {"frequencies", "mesh_convergence", "mode_count",
+    beams = any(b.is_beam for b in system.bodies)
+    assert {v.case for v in verdicts} == {"frequencies" if beams else "frequencies_rigid",
+                                          "numerics", "mesh_convergence", "mode_count",
                                           "mac"}
     for v in verdicts:
         assert v.engine == "exudyn" and "exudyn" in v.name
         assert v.passed, (v.name, v.value, v.tolerance, v.details)
     assert len(study.mstmm) > 0
+    if turned:
+        inertia = [b.inertia for b in system.bodies if not b.is_beam and b.mass > 0]
+        assert not inertia or max(abs(J[0, 1]) + abs(J[0, 2]) + abs(J[1, 2])
+                                  for J in inertia) > 0
+
+
+def test_exudyns_default_step_fails_the_numerics_case_on_the_turned_ufcmt():
+    """Found by review: with exudyn's default forward difference (relativeEpsilon 1e-7)
+    the turned UFCMT's frequencies moved by up to 0.49 % (0.23 % at 4 elements) while
+    the unturned model's did not move, so the case passed by luck.  The numerics case
+    must see it: exudyn's own step-error estimate then exceeds its share of the
+    tolerance (measured at 4 elements: 1.6 x its share, the frequencies 0.30 % off
+    against 0.07 % with the central step, whose estimate is 0.03 x its share)."""
+    system = turned_system(load_model(default_model_path()))
+    forward = ExudynSettings(relative_epsilon=1e-7, central_differences=False)
+    study = convergence_study(system, FMAX_HZ, meshes=(4,), settings=forward)
+    v = {x.case: x for x in modal_verdicts("forward", study)}
+    assert not v["numerics"].passed, v["numerics"].value
+    good = convergence_study(system, FMAX_HZ, meshes=(4,))
+    w = {x.case: x for x in modal_verdicts("central", good)}
+    assert w["numerics"].passed and w["numerics"].value < 0.1, w["numerics"].value
+
+
+@pytest.mark.parametrize("name", ["branched_tree", "closed_loop", "spring_mass_chain",
+                                  "rigid_body_on_springs"])
+def test_a_one_percent_mass_error_on_any_body_fails_a_rigid_model(name):
+    """Found by review: the 0.5 % tolerance for beams let a 1 % mass error in the
+    generator pass on the models without beams.  They are judged at 1e-4: a 1 % error
+    of any one body's mass (exudyn only) must fail."""
+    system = load_model(examples_dir() / f"{name}.toml")
+    study = convergence_study(system, FMAX_HZ)
+    for body in [b for b in system.bodies if b.mass > 0]:
+        heavier = system.with_element(dataclasses.replace(
+            body, mass=1.01 * body.mass, inertia=1.01 * body.inertia))
+        wrong = dataclasses.replace(study, exudyn=(exudyn_modes(heavier, FMAX_HZ),))
+        v = {x.case: x for x in modal_verdicts("wrong", wrong)}
+        assert not v["frequencies_rigid"].passed, (name, body.id,
+                                                   v["frequencies_rigid"].value)
 
 
 def test_adaptive_mesh_study_stops_at_the_first_converged_mesh():
@@ -98,8 +144,8 @@ def test_a_wrong_model_fails():
     study = convergence_study(system, 100.0, meshes=(1,))
     wrong = dataclasses.replace(study, exudyn=(exudyn_modes(stiffer, 100.0),))
     v = {x.case: x for x in modal_verdicts("wrong", wrong)}
-    assert not v["frequencies"].passed
-    assert v["frequencies"].max_rel_error > 1e-3
+    assert not v["frequencies_rigid"].passed
+    assert v["frequencies_rigid"].max_rel_error > 1e-3
 
 
 def test_mac_detects_a_swapped_pair():
@@ -126,7 +172,8 @@ def test_generator_structure():
 
 
 @pytest.mark.parametrize("kw", [{"beam_elements": 0}, {"shear_factor": 0.0},
-                                {"damping": "modal"}, {"beta": -1.0}])
+                                {"damping": "modal"}, {"beta": -1.0},
+                                {"relative_epsilon": 0.0}, {"relative_epsilon": -1e-5}])
 def test_settings_are_validated(kw):
     with pytest.raises(ValueError):
         ExudynSettings(**kw)

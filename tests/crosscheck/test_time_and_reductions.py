@@ -25,8 +25,13 @@ def _check_time(path, options, study=None):
     system = load_model(path)
     fw = four_way(system, path, options, study=study)
     assert not fw.skipped
-    verdicts = time_verdicts(path.stem, fw)
+    every = time_verdicts(path.stem, fw)
+    # both load cases are always listed: a case the model cannot run is skipped, with
+    # its reason, not left out
+    assert len(every) == 12
+    verdicts = [v for v in every if not v.skipped]
     assert len(verdicts) == 6 * len(fw.cases)
+    assert all(v.skipped and not v.passed for v in every if v not in verdicts)
     for v in verdicts:
         a, b = v.engine.split("-")
         assert a in ENGINES and b in ENGINES
@@ -108,9 +113,10 @@ def test_time_comparison_detects_a_shift():
                  cases=[LoadCase("cutting force", "F", t, np.zeros_like(t))])
     fw.y["cutting force"] = {e: y for e in ENGINES}
     fw.elapsed["cutting force"] = {e: 0.0 for e in ENGINES}
-    assert all(v.passed for v in time_verdicts("same", fw))
+    ran = [v for v in time_verdicts("same", fw) if not v.skipped]
+    assert len(ran) == 6 and all(v.passed for v in ran)
     fw.y["cutting force"]["exudyn"] = np.concatenate([np.zeros(50), y[:-50]])
-    v = {x.engine: x for x in time_verdicts("shifted", fw)}
+    v = {x.engine: x for x in time_verdicts("shifted", fw) if x.case == "time_force"}
     assert not v["exudyn-fmu"].passed and v["fmu-mstmm"].passed
     assert v["exudyn-fmu"].value == pytest.approx(0.25, rel=0.05)   # 2 pi 40 Hz 1 ms
 
@@ -121,8 +127,16 @@ def test_reductions(name):
     path = default_model_path() if name == "ufcmt" else examples_dir() / f"{name}.toml"
     st = reduction_study(load_model(path), ReductionOptions(), name)
     assert not st.skipped
-    for v in reduction_verdicts(name, st):
+    verdicts = reduction_verdicts(name, st)
+    assert [v.case for v in verdicts] == ["frf_full", "balred_order", "modal_order"]
+    for v in verdicts:
         assert v.engine == "control"
+        if name == "rigid_body_on_springs" and v.case == "modal_order":
+            # a rigid body on springs driven in every direction: all 6 modes participate,
+            # only the full modal model meets the tolerance; there is no truncation to
+            # judge, and the case says so instead of passing (found by review)
+            assert v.skipped and "every one of the 6 modes" in v.skipped and not v.passed
+            continue
         assert v.passed, (v.name, v.value, v.details.get("recommended"))
     # Hankel singular values sorted, and the recommendation is a real reduction.  Only
     # those a Gramian product can resolve: sigma = sqrt(eig(P Q)) has an absolute error
@@ -137,6 +151,21 @@ def test_reductions(name):
     assert np.all(np.diff(h) <= 1e-12 * h[0])
     assert st.recommended_balanced < st.n_states
     assert st.recommended_modes <= st.mode_hz.size
+
+
+def test_a_model_without_channels_lists_its_time_and_reduction_cases_as_skipped():
+    """Found by review: a model without inputs or outputs exited 0 with its time and
+    reduction cases missing from cases[].  They are listed, skipped, with the reason."""
+    from crosscheck.run import Options, check_model
+    path = examples_dir() / "free_free_beam.toml"
+    check = check_model(path, Options(meshes=(4, 8)))
+    skipped = {v.case for v in check.verdicts if v.skipped}
+    assert skipped == {"time_force", "time_ground", "frf_full", "balred_order",
+                       "modal_order"}
+    for v in check.verdicts:
+        if v.skipped:
+            assert not v.passed and np.isnan(v.value) and v.status == "skipped"
+            assert v.as_json()["skipped"] == v.skipped
 
 
 def test_channel_error_scales_cross_channels_by_the_output():
