@@ -35,3 +35,48 @@ def test_a_failing_case_gives_exit_status_one(monkeypatch, capsys):
     assert rc == 1 and doc["passed"] is False
     assert [c["name"] for c in doc["cases"] if not c["passed"]] == \
         ["closed_loop: mac [exudyn]"]
+
+
+def test_turned_variant_and_counts(capsys):
+    """``--turned`` adds the model turned by 0.7 rad (crosscheck.variants) with the same
+    cases; the document counts passed, failed and skipped cases."""
+    from mstmm.cli import main
+    rc = main(["crosscheck", "--model", MODEL, "--turned", "--no-time", "--no-reductions",
+               "--json", "--quiet"])
+    doc = json.loads(capsys.readouterr().out)
+    assert rc == 0, doc
+    models = [m["model"] for m in doc["models"]]
+    assert models == ["closed_loop", "closed_loop_turned"]
+    cases = {c["name"].split(": ", 1)[1] for c in doc["cases"]}
+    for m in models:
+        assert {c["name"].split(": ", 1)[1] for c in doc["cases"]
+                if c["model"] == m} == cases
+    assert doc["counts"] == {"passed": len(doc["cases"]), "failed": 0, "skipped": 0}
+    assert all(c["status"] == "passed" and c["skipped"] == "" for c in doc["cases"])
+
+
+def test_skipped_cases_are_listed_and_do_not_fail(capsys):
+    """A model without inputs (the free-free beam): its time and reduction cases are in
+    the document as skipped, with the reason; exit status 0."""
+    from mstmm.cli import main
+    rc = main(["crosscheck", "--model", str(examples_dir() / "free_free_beam.toml"),
+               "--meshes", "4", "8", "--json", "--quiet", "--no-time"])
+    doc = json.loads(capsys.readouterr().out)
+    skipped = [c for c in doc["cases"] if c["status"] == "skipped"]
+    assert {c["case"] for c in skipped} == {"frf_full", "balred_order", "modal_order"}
+    for c in skipped:
+        assert c["passed"] is False and c["value"] is None and "no inputs" in c["skipped"]
+    assert doc["counts"]["skipped"] == 3
+    # the coarse meshes fail the frequency case; the skips alone would not fail the run
+    failed = {c["case"] for c in doc["cases"] if c["status"] == "failed"}
+    assert rc == (1 if failed else 0) and doc["passed"] is (not failed)
+
+
+def test_an_unusable_report_folder_is_refused_before_the_analyses(tmp_path):
+    f = tmp_path / "a_file"
+    f.write_text("x")
+    r = subprocess.run([sys.executable, "-m", "mstmm.cli", "crosscheck", "--model", MODEL,
+                        "--report", str(f), "--json"], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 2 and "--report" in r.stderr and "not a folder" in r.stderr
+    assert r.stdout == "" and "exudyn eigen" not in r.stderr
