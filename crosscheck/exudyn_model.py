@@ -22,7 +22,9 @@ independent oracle of the same physics:
 Rotation parameters: exudyn 1.13 linearises Lie-group (rotation-vector) nodes wrongly, so
 only Rxyz (Tait-Bryan) nodes are used.  At the zero reference angles of the rigid bodies
 the angle increments are the small rotations of the mstmm state vector.  A beam whose
-frame is near the Rxyz singularity (local z along global x) is refused.
+frame is near the Rxyz singularity (local z along global x) cannot be built on Rxyz
+nodes; :func:`exudyn_view` then gives the model turned rigidly so that no beam is, and
+the callers (``crosscheck.modal.exudyn_modes``, the time runs) map the results back.
 """
 
 from __future__ import annotations
@@ -36,7 +38,35 @@ import numpy as np
 from mstmm.elements import GROUND, Beam, Hinge, RigidBody
 
 __all__ = ["ExudynSettings", "ExudynModel", "build_exudyn_model", "exudyn_version",
-           "simulation_settings", "signed_epsilons"]
+           "simulation_settings", "signed_epsilons", "exudyn_view"]
+
+#: a beam frame counts as singular for Rxyz nodes when |sin(beta)| = |R[0, 2]| exceeds it
+RXYZ_LIMIT = 0.99
+
+
+def _rxyz_singular(R) -> bool:
+    return abs(float(np.asarray(R)[0, 2])) > RXYZ_LIMIT
+
+
+def exudyn_view(system):
+    """``(view, Q)``: the system as exudyn is given it and the rotation from the model's
+    global frame to exudyn's.  ``Q`` is the identity unless a beam's frame is at the
+    Rxyz singularity (its local z along global x); then ``view`` is the model turned by
+    the first of a few fixed rotations ``Q`` (about the origin, ``mstmm.transform``)
+    that leaves every beam regular.  The physics is the same (a rigid turn; checked by
+    the turned variants of every model): frequencies are unchanged, a point ``p`` of
+    the model is ``Q p`` in the view, a displacement ``u`` there is ``Q^T u`` here, and
+    a scalar output along a turned direction is the same number."""
+    from mstmm.transform import rotated, rotation_matrix
+    if not any(_rxyz_singular(b.frame) for b in system.bodies if isinstance(b, Beam)):
+        return system, np.eye(3)
+    for axis, angle in (((0.0, 0.0, 1.0), np.pi / 4), ((1.0, 0.0, 0.0), np.pi / 4),
+                        ((1.0, 2.0, 3.0), 0.7), ((3.0, -1.0, 2.0), 1.1)):
+        Q = rotation_matrix(axis, angle)
+        if not any(_rxyz_singular(Q @ b.frame) for b in system.bodies
+                   if isinstance(b, Beam)):
+            return rotated(system, Q, name=system.name), Q
+    raise ValueError("no rigid turn leaves every beam off the Rxyz singularity")
 
 
 def exudyn_version() -> str:
@@ -382,9 +412,10 @@ def build_exudyn_model(system, settings: Optional[ExudynSettings] = None, *,
 def _add_beam(model: ExudynModel, b: Beam, exu, eii, rot2xyz):
     s = model.settings
     R = np.array(b.frame, dtype=float)
-    if abs(R[0, 2]) > 0.99:
+    if _rxyz_singular(R):
         raise ValueError(f"beam {b.id}: its local z axis lies along global x, the "
-                         "singular orientation of Rxyz nodes; not supported")
+                         "singular orientation of Rxyz nodes; build the model of "
+                         "exudyn_view(system) instead")
     angles = list(rot2xyz(R))
     L = b.length
     n = int(s.beam_elements)

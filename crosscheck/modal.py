@@ -152,13 +152,14 @@ def exudyn_modes(system, fmax_hz: float, settings: Optional[ExudynSettings] = No
     elements per beam take 5.3 s instead of 0.93 s under load (measured).
     """
     import dataclasses
-    from crosscheck.exudyn_model import signed_epsilons, simulation_settings
+    from crosscheck.exudyn_model import exudyn_view, signed_epsilons, simulation_settings
     settings = dataclasses.replace(settings or ExudynSettings(), damping="none")
     if rigid_body_modes is None:
         rigid_body_modes = 6 * sum(1 for b in system.topology.boundaries
                                    if b.kind == "root_free")
     t0 = time.perf_counter()
-    model = build_exudyn_model(system, settings)
+    view, Q = exudyn_view(system)           # turned only if a beam is Rxyz-singular
+    model = build_exudyn_model(view, settings)
 
     def solve(epsilons):
         evs, vec = [], None
@@ -184,7 +185,7 @@ def exudyn_modes(system, fmax_hz: float, settings: Optional[ExudynSettings] = No
     L = system.length_scale
     rows = []
     for body, at, kind in sample_points(system):
-        T = model.point_rows(body, at, kind)
+        T = Q.T @ model.point_rows(body, Q @ at, kind)     # back to the model's frame
         rows.append(L * T if kind == "rotation" else T)
     P = np.vstack(rows) if rows else np.zeros((0, model.n_ode2))
     largest_dropped = float(dropped.max()) if dropped.size else 0.0
@@ -200,6 +201,7 @@ def exudyn_modes(system, fmax_hz: float, settings: Optional[ExudynSettings] = No
            "rigid_separated": bool(not dropped.size or
                                    (f.size == 0 or largest_dropped < 0.01 * f[0])),
            "n_ode2": model.n_ode2, "n_constraints": model.n_ae,
+           "turned_for_rxyz": bool(not np.allclose(Q, np.eye(3))),
            "build_s": model.build_s, "fmax_hz": float(fmax_hz),
            "fmax_higher_hz": float(fmax_higher_hz or fmax_hz)}
     return ModeSet("exudyn", f, P @ vec, time.perf_counter() - t0, out, higher)

@@ -276,9 +276,12 @@ def run_exudyn(system, case: LoadCase, output, options: TimeOptions, beta: float
     import exudyn as exu
     import exudyn.itemInterface as eii
 
-    from crosscheck.exudyn_model import ExudynSettings, build_exudyn_model
+    from crosscheck.exudyn_model import ExudynSettings, build_exudyn_model, exudyn_view
     from mstmm.elements import RigidBody
 
+    # a model with an Rxyz-singular beam runs turned: its inputs and outputs turn with
+    # it, so the output (a displacement along a direction) is the same number
+    system, _ = exudyn_view(system)
     model = build_exudyn_model(system, ExudynSettings(
         beam_elements=options.beam_elements, damping="rayleigh", beta=beta),
         assemble=False)

@@ -182,3 +182,30 @@ def test_settings_are_validated(kw):
 def test_case_table_has_reasons():
     for c in CASES.values():
         assert c.reason and c.engine in ("exudyn", "fmu", "control") or "-" in c.engine
+
+
+def test_a_beam_at_the_rxyz_singularity_is_run_turned():
+    """Found by review: a beam whose local z axis lies along global x (the singular
+    orientation of Rxyz nodes) was refused.  exudyn now gets the model turned rigidly
+    (crosscheck.exudyn_model.exudyn_view) and the shapes are turned back: every modal
+    case passes, at the same values as the cantilever along x."""
+    from mstmm.transform import rotated
+    from crosscheck.exudyn_model import exudyn_view
+    system = load_model(examples_dir() / "cantilever_beam.toml")
+    beam = next(b for b in system.bodies if b.is_beam)
+    target = np.column_stack([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
+    singular = rotated(system, target @ beam.frame.T)
+    sbeam = next(b for b in singular.bodies if b.is_beam)
+    np.testing.assert_allclose(sbeam.frame[:, 2], [1.0, 0.0, 0.0], atol=1e-15)
+    with pytest.raises(ValueError, match="Rxyz"):
+        build_exudyn_model(singular)
+    view, Q = exudyn_view(singular)
+    assert not np.allclose(Q, np.eye(3))
+    a = {v.case: v for v in modal_verdicts("x", convergence_study(system, FMAX_HZ))}
+    st = convergence_study(singular, FMAX_HZ)
+    assert st.finest.settings["turned_for_rxyz"]
+    b = {v.case: v for v in modal_verdicts("singular", st)}
+    for case, v in b.items():
+        assert v.passed, (case, v.value, v.details)
+    assert b["frequencies"].value == pytest.approx(a["frequencies"].value, rel=1e-3)
+    assert b["mac"].value > 0.999
