@@ -22,7 +22,10 @@ def _paths(args):
     if args.examples:
         paths += list(list_examples())
     if args.examples or args.turned:
+        import atexit
+        import shutil
         tmp = tempfile.mkdtemp(prefix="crosscheck_turned_")
+        atexit.register(shutil.rmtree, tmp, True)         # not left behind
         paths += [turned_model_file(p, tmp) for p in list(paths)]
     return paths
 

@@ -142,15 +142,33 @@ CASES = {
         "issue 10 target (0.5 %) once the mesh has converged: the linear geometrically "
         "exact beam converges as h^2 (the table shows it); rigid bodies and hinges are "
         "exact in both engines, where the difference is round-off (< 1e-6)"),
+    "frequencies_extrapolated": Case(
+        "frequencies_extrapolated", "exudyn",
+        "max |f_R / f_mstmm - 1| over the modes <= f_max, f_R exudyn's frequencies "
+        "extrapolated from its two finest meshes, f_N + (f_N - f_M) / ((N/M)^2 - 1), "
+        "models with beams [-]",
+        1e-3,
+        "the 0.5 % target cannot see a 1 % mass or stiffness error (frequency goes as "
+        "the square root of either: at most 0.5 %), found by review; exudyn's own "
+        "Richardson extrapolation removes its mesh error (the linear element's h^2), and "
+        "what is left is the difference of the two beam formulations (exudyn's rotary "
+        "inertia of bending 0.01 rho I, shear factor 100) and the h^4 remainder, "
+        "measured <= 3.3e-4 on the beam models, turned or not.  1e-3 fails every 1 % "
+        "error that moves a frequency by more than 0.13 %: 34 of the UFCMT's 89 single "
+        "1 % errors of a mass, an inertia or a hinge stiffness; the other 55 move no "
+        "frequency by more than 0.1 %, below what two beam formulations tell apart"),
     "frequencies_rigid": Case(
         "frequencies_rigid", "exudyn",
         "max |f_exudyn / f_mstmm - 1| over the modes <= f_max, model without beams [-]",
-        1e-4,
+        1e-5,
         "a model of rigid bodies and elastic hinges has no discretisation in either "
-        "engine: both solve the same M, K exactly, and the difference is exudyn's "
-        "numerical differentiation of the spring forces (central differences, measured "
-        "<= 2e-6 on the examples turned by 0.7 rad) and MSTMM's root tolerance; 1e-4 "
-        "still catches a 1 % mass or stiffness error on any body (0.5 % in frequency)"),
+        "engine: both solve the same M, K, and the difference is exudyn's numerical "
+        "differentiation of the spring forces (central differences, measured <= 1e-6 on "
+        "the examples, turned by 0.7 rad or not) and MSTMM's root tolerance.  1e-5 fails "
+        "a 1 % error of any body's mass, of its inertia alone, or of any hinge "
+        "stiffness that moves a frequency by more than 1e-5 (tested); until review the "
+        "tolerance was 1e-4, which let some inertia-only and rotational-stiffness errors "
+        "of 1 % pass"),
     "numerics": Case(
         "numerics", "exudyn",
         "exudyn's own estimate of the error its numerical differentiation leaves in the "
@@ -219,15 +237,18 @@ CASES = {
 
 def _pairing(ref, ex):
     """Pairs (i_ref, j_ex) of modes compared: by index when both engines have the same
-    number of modes in the band, otherwise every MSTMM mode with the exudyn mode of the
-    largest MAC (a missing or extra mode then does not shift every pair after it)."""
+    number of modes in the band, otherwise the one-to-one assignment of largest total
+    MAC (``scipy.optimize.linear_sum_assignment``; a missing or extra mode then does not
+    shift every pair after it, and no exudyn mode serves two MSTMM modes)."""
+    from scipy.optimize import linear_sum_assignment
+
     from crosscheck.modal import mac_matrix
     if len(ref) == len(ex):
         return list(range(len(ref))), list(range(len(ex))), "by index"
     if not len(ref) or not len(ex):
         return [], [], "none"
-    M = mac_matrix(ref.shapes, ex.shapes)
-    return list(range(len(ref))), [int(j) for j in M.argmax(1)], "largest MAC"
+    I, J = linear_sum_assignment(-mac_matrix(ref.shapes, ex.shapes))
+    return [int(i) for i in I], [int(j) for j in J], "largest MAC, one to one"
 
 
 def modal_verdicts(model: str, study) -> list:
@@ -244,12 +265,34 @@ def modal_verdicts(model: str, study) -> list:
     mesh = study.meshes[-1]
     settings = {"beam_elements": mesh, "meshes": list(study.meshes), "pairing": how,
                 **{k: v for k, v in ex.settings.items() if k != "solver"}}
-    case = CASES["frequencies"] if study.meshes != (0,) else CASES["frequencies_rigid"]
+    beams = study.meshes != (0,)
+    case = CASES["frequencies"] if beams else CASES["frequencies_rigid"]
+    if not len(ref) and not len(ex):
+        # nothing to compare: said, not passed (found by review: 5 of 5 passed)
+        why = (f"no mode <= {ref.settings.get('fmax_hz', float('nan')):g} Hz in either "
+               "engine: nothing to compare")
+        names = [case.name, "numerics", "mac"] + (["frequencies_extrapolated"] if beams
+                                                   else [])
+        out = [skipped_verdict(CASES[k], model, why) for k in names]
+        out.append(verdict(CASES["mode_count"], model, 0.0, max_abs_error=0.0,
+                           max_rel_error=0.0, details={"mstmm": 0, "exudyn": 0}))
+        return out
     out = [verdict(case, model, rel.max() if n else 0.0,
                    max_abs_error=ab.max() if n else 0.0, max_rel_error=rel.max() if n else 0.0,
                    details={"mstmm_hz": ref.frequencies_hz.tolist(),
                             "exudyn_hz": ex.frequencies_hz.tolist(),
                             "paired_exudyn_modes": [j + 1 for j in J], **settings})]
+    if beams:
+        fR = study.extrapolated()
+        if fR is None or len(fR) != len(ref):
+            val, ab_r, det = float("nan"), float("nan"), {
+                "note": "needs two meshes with the same number of modes as MSTMM"}
+        else:
+            e = np.abs(fR / ref.frequencies_hz - 1.0)
+            val, ab_r = float(e.max()), float(np.abs(fR - ref.frequencies_hz).max())
+            det = {"extrapolated_hz": fR.tolist(), "from_meshes": list(study.meshes[-2:])}
+        out.append(verdict(CASES["frequencies_extrapolated"], model, val,
+                           max_abs_error=ab_r, max_rel_error=val, details=det))
     err = float(study.step_error)
     out.append(verdict(CASES["numerics"], model, err / case.tolerance,
                        max_abs_error=float("nan"), max_rel_error=err,
@@ -284,10 +327,11 @@ def modal_verdicts(model: str, study) -> list:
                                 "rigid_separated": separated}))
     if how == "by index":
         mac = paired_mac(ref, ex)
+    elif not n:
+        mac = np.zeros(0)
     else:
         from crosscheck.modal import mac_matrix
-        M = mac_matrix(ref.shapes, ex.shapes) if n else np.zeros((0, 0))
-        mac = M[I, J] if n else np.zeros(0)
+        mac = mac_matrix(ref.shapes, ex.shapes)[I, J]
     out.append(verdict(CASES["mac"], model, mac.min() if mac.size else 1.0,
                        max_abs_error=(1 - mac).max() if mac.size else 0.0,
                        max_rel_error=(1 - mac).max() if mac.size else 0.0,

@@ -114,13 +114,17 @@ class ExudynSettings:
         a model whose frames are turned away from the global axes: on the UFCMT turned by
         0.7 rad the round-off of the stiff hinges moved the soft modes by 0.23 % (3.2 % at
         1e-8), while 1e-4 moves them by 1.3 % by truncation (forward differences;
-        measured, docs/crosscheck.md).  1e-5 with central differences keeps the turned
-        model within 8.3e-5 of the unturned one at 4-16 elements per beam (4.5e-4 at 64).
+        measured, docs/crosscheck.md).  1e-4 with central differences (the mean of the
+        two stiffness matrices) keeps the turned model within 8e-6 of the unturned one at
+        4 elements per beam and 3.5e-5 at 16 (at 64, 3e-4: round-off of the many short
+        elements, at every step from 1e-5 to 1e-3).
     central_differences : bool
-        Judge exudyn's eigenvalues as the mean of a solution with ``+relative_epsilon``
-        and one with ``-relative_epsilon``: each forward difference is first-order
-        accurate in the step with opposite first-order errors, their mean second-order
-        (:func:`crosscheck.modal.exudyn_modes`, :meth:`ExudynModel.stiffness_matrix`).
+        The stiffness matrix is the mean of the Jacobians with ``+relative_epsilon`` and
+        with ``-relative_epsilon`` (a backward difference): a central difference, whose
+        error is second-order in the step (:meth:`ExudynModel.matrices`, used by the
+        eigen solution and the Rayleigh damping).  Averaging the two solutions'
+        eigenvalues instead (done until review) is not: it cancels only the
+        first-order eigenvalue change, and for repeated modes not even that.
     """
 
     beam_elements: int = 8
@@ -129,7 +133,7 @@ class ExudynSettings:
     flake_mass: float = 0.0
     damping: str = "model"
     beta: float = 0.0
-    relative_epsilon: float = 1e-5
+    relative_epsilon: float = 1e-4
     central_differences: bool = True
 
     def __post_init__(self):
@@ -258,24 +262,63 @@ class ExudynModel:
             return T
         raise ValueError(f"element {body} is a hinge; points lie on bodies")
 
-    def stiffness_matrix(self) -> np.ndarray:
-        """exudyn's own tangent stiffness of the ODE2 coordinates at the reference,
-        ``-d(f)/dq`` (the static solver's Jacobian, as ``ComputeODE2Eigenvalues``), by
-        the differences of :attr:`ExudynSettings.epsilons` (central: the mean of the
-        forward and the backward difference)."""
+    def matrices(self):
+        """exudyn's mass matrix ``M``, tangent stiffness ``K = -d(f)/dq`` of the ODE2
+        coordinates at the reference and constraint Jacobian ``C`` (shape (n_ode2,
+        n_ae), None without constraints), from exudyn's static solver as
+        ``ComputeODE2Eigenvalues`` gets them.  ``K`` is the mean of the Jacobians at the
+        steps of :attr:`ExudynSettings.epsilons` (central: forward and backward
+        difference; their mean is a central difference, second-order in the step)."""
         import exudyn as exu
-        out = []
+        Ks, M, C = [], None, None
         for eps in self.settings.epsilons:
             sim = simulation_settings(eps)
             solver = exu.MainSolverStatic()
             with signed_epsilons():
                 solver.InitializeSolver(self.mbs, sim)
                 n = solver.GetODE2size()
+                nae = solver.GetAEsize()
+                if M is None:
+                    solver.ComputeMassMatrix(self.mbs)
+                    M = np.array(solver.GetSystemMassMatrix())
                 solver.ComputeJacobianODE2RHS(self.mbs, scalarFactor_ODE2=-1,
                                               scalarFactor_ODE2_t=0, scalarFactor_ODE1=0)
-                out.append(np.array(solver.GetSystemJacobian())[:n, :n])
+                if nae and C is None:
+                    solver.ComputeJacobianAE(self.mbs, scalarFactor_ODE2=1.0,
+                                             scalarFactor_ODE2_t=0.0, scalarFactor_ODE1=0.0,
+                                             velocityLevel=False)
+                J = np.array(solver.GetSystemJacobian())
+                if nae and C is None:
+                    C = J[:n, n:]
+                Ks.append(J[:n, :n])
                 solver.FinalizeSolver(self.mbs, sim)
-        return sum(out) / len(out)
+        return M, sum(Ks) / len(Ks), C
+
+    def stiffness_matrix(self) -> np.ndarray:
+        """exudyn's own tangent stiffness of the ODE2 coordinates at the reference
+        (:meth:`matrices`)."""
+        return self.matrices()[1]
+
+    def eigen(self, singular_values_tolerance: float = 1e-12):
+        """Undamped eigenvalues ``omega^2`` (absolute values, ascending) and eigenvectors
+        (columns, ODE2 coordinates) of :meth:`matrices`, by the linear algebra of exudyn
+        1.13's ``ComputeODE2Eigenvalues``: the constraints projected out on the null
+        space of ``C^T`` from an SVD (singular values above the tolerance count), then
+        ``scipy.linalg.eigh(K, M)``.  With forward differences this is exudyn's own
+        solution (tested); with central ones it is that solution of the central-difference
+        stiffness: one solve, so frequencies and shapes belong together."""
+        from scipy.linalg import eigh, svd
+        M, K, C = self.matrices()
+        if C is None or C.size == 0:
+            ev, vec = eigh(K, M)
+        else:
+            U, D, _ = svd(C)
+            nnz = int((np.abs(D) > singular_values_tolerance).sum())
+            N = U[:, nnz:].T
+            ev, red = eigh(N @ K @ N.T, N @ M @ N.T)
+            vec = N.T @ red
+        order = np.argsort(np.abs(ev))
+        return np.abs(ev)[order], vec[:, order]
 
     def add_rayleigh_damping(self, beta: float, base_acceleration=None) -> None:
         """Stiffness-proportional damping ``D = beta K`` of the whole structure, with

@@ -131,15 +131,17 @@ def mstmm_modes(system, fmax_hz: float, modal=None) -> ModeSet:
 def exudyn_modes(system, fmax_hz: float, settings: Optional[ExudynSettings] = None,
                  rigid_body_modes: Optional[int] = None,
                  fmax_higher_hz: Optional[float] = None) -> ModeSet:
-    """exudyn natural frequencies and shapes (``mbs.ComputeODE2Eigenvalues``).
+    """exudyn natural frequencies and shapes (``ExudynModel.eigen``: exudyn's mass and
+    stiffness matrices and constraint Jacobian, by the linear algebra of its
+    ``ComputeODE2Eigenvalues``).
 
     The system is undamped (``damping="none"``); constraints (the rigid directions of
     hinges) are projected out by exudyn's SVD null-space projection.  exudyn builds the
-    stiffness matrix by numerical differentiation of the forces; the step is
-    :attr:`ExudynSettings.relative_epsilon`, and with ``central_differences`` the
-    eigenvalues are the mean of a solution with the forward and one with the backward
-    difference (sorted, so a pair of near-repeated modes shares the mean of its two
-    values; the shapes are the forward solution's).  The lowest ``rigid_body_modes``
+    stiffness matrix by numerical differentiation of the connectors' forces (its beams'
+    are analytic); the step is :attr:`ExudynSettings.relative_epsilon`, and with
+    ``central_differences`` the stiffness is the mean of the forward and the backward
+    difference, solved once (frequencies and shapes of the same matrices).  The lowest
+    ``rigid_body_modes``
     eigenvalues (6 per free-floating part of the model's topology, numerically near zero
     but not exactly zero) are left out, as MSTMM leaves them out; the settings record
     the largest one left out and whether it lies below 1 % of the lowest one kept.
@@ -152,7 +154,7 @@ def exudyn_modes(system, fmax_hz: float, settings: Optional[ExudynSettings] = No
     elements per beam take 5.3 s instead of 0.93 s under load (measured).
     """
     import dataclasses
-    from crosscheck.exudyn_model import exudyn_view, signed_epsilons, simulation_settings
+    from crosscheck.exudyn_model import exudyn_view
     settings = dataclasses.replace(settings or ExudynSettings(), damping="none")
     if rigid_body_modes is None:
         rigid_body_modes = 6 * sum(1 for b in system.topology.boundaries
@@ -161,21 +163,7 @@ def exudyn_modes(system, fmax_hz: float, settings: Optional[ExudynSettings] = No
     view, Q = exudyn_view(system)           # turned only if a beam is Rxyz-singular
     model = build_exudyn_model(view, settings)
 
-    def solve(epsilons):
-        evs, vec = [], None
-        for eps in epsilons:
-            with signed_epsilons():
-                ev, v = model.mbs.ComputeODE2Eigenvalues(
-                    simulationSettings=simulation_settings(eps),
-                    convert2Frequencies=False, useAbsoluteValues=True)
-            ev, v = np.asarray(ev, float), np.asarray(v, float)
-            order = np.argsort(ev)
-            evs.append(ev[order])
-            if vec is None:
-                vec = v[:, order]
-        return np.mean(evs, axis=0), vec
-
-    ev, vec = solve(settings.epsilons)
+    ev, vec = model.eigen()
     dropped = np.sqrt(np.abs(ev[:rigid_body_modes])) / (2 * np.pi)
     ev, vec = ev[rigid_body_modes:], vec[:, rigid_body_modes:]
     f = np.sqrt(np.abs(ev)) / (2 * np.pi)
@@ -299,6 +287,19 @@ class ConvergenceStudy:
                                   / b.frequencies_hz) / r)
         return out
 
+    def extrapolated(self) -> Optional[np.ndarray]:
+        """exudyn's frequencies extrapolated to the infinitely fine mesh from its two
+        finest meshes M < N, ``f_N + (f_N - f_M) / ((N/M)^2 - 1)`` (Richardson, the
+        linear element's h^2 convergence; independent of MSTMM).  None with fewer than
+        two meshes or a different number of modes at the two."""
+        if len(self.meshes) < 2 or self.meshes == (0,):
+            return None
+        a, b = self.exudyn[-2], self.exudyn[-1]
+        if len(a) != len(b):
+            return None
+        r = (self.meshes[-1] / self.meshes[-2]) ** 2 - 1.0
+        return b.frequencies_hz + (b.frequencies_hz - a.frequencies_hz) / r
+
     @property
     def converged(self) -> bool:
         """The finest mesh meets :data:`MESH_CONVERGED` (always, without beams)."""
@@ -322,8 +323,9 @@ def step_error(at_h: ModeSet, at_half: ModeSet, at_double: ModeSet,
     ``p = 2`` for central, 1 for forward differences) and the change ``|f(h/2) - f(h)|``
     (round-off grows as the step shrinks, so this change is at least the round-off at
     ``h``), relative to ``f(h)``.  nan when the number of modes in the band differs.
-    Measured on the UFCMT turned by 0.7 rad: the central error grows as h^2 above
-    1e-5 (8.3e-5, 7.3e-4, 8.3e-3 at 1e-5, 3e-5, 1e-4) and round-off takes over below."""
+    With the forward step at exudyn's default 1e-7 it is 7.9e-3 on the UFCMT turned by
+    0.7 rad (frequencies 0.30 % off), with the central step at 1e-4 1.2e-5 (4 elements
+    per beam; docs/crosscheck.md)."""
     n = len(at_h)
     if len(at_half) != n or len(at_double) != n:
         return float("nan")

@@ -324,9 +324,9 @@ def reduction_verdicts(model: str, st: ReductionStudy) -> list:
             # every direction); said, not passed
             out.append(skipped_verdict(
                 CASES[key], model,
-                f"no modal truncation meets the tolerance: every one of the "
-                f"{rec} modes up to {st.settings['fmax_modes_hz']:g} Hz participates "
-                f"(the full modal model's error is frf_full)",
+                f"no modal truncation below the full {rec} modes up to "
+                f"{st.settings['fmax_modes_hz']:g} Hz meets the tolerance (each "
+                f"truncation was tried; the full modal model's error is frf_full)",
                 {"recommended": rec, "full_states": st.n_states,
                  "errors_vs_direct": {int(k): v[1] for k, v in table.items()}}))
             continue

@@ -566,17 +566,3 @@ def time_verdicts(model: str, fw: FourWay) -> list:
                                         **fw.settings,
                                         "elapsed_s": fw.elapsed[case.name]}))
     return out
-    for case in fw.cases:
-        key = "time_force" if case.name == "cutting force" else "time_ground"
-        for a, b in fw.pairs():
-            c = dataclasses.replace(CASES[key], engine=f"{a}-{b}")
-            ya, yb = fw.y[case.name][a], fw.y[case.name][b]
-            w = case.time >= fw.options.window_start
-            ab = float(np.max(np.abs(ya[w] - yb[w])))
-            v = fw.nrms(case.name, a, b)
-            out.append(verdict(c, model, v, max_abs_error=ab,
-                               max_rel_error=ab / max(np.max(np.abs(yb[w])), 1e-300),
-                               details={"output": fw.output, "input": case.input,
-                                        **fw.settings,
-                                        "elapsed_s": fw.elapsed[case.name]}))
-    return out

@@ -67,9 +67,21 @@ def test_skipped_cases_are_listed_and_do_not_fail(capsys):
     for c in skipped:
         assert c["passed"] is False and c["value"] is None and "no inputs" in c["skipped"]
     assert doc["counts"]["skipped"] == 3
-    # the coarse meshes fail the frequency case; the skips alone would not fail the run
+    # the coarse meshes fail the frequency case (exit 1): the skips are not failures
     failed = {c["case"] for c in doc["cases"] if c["status"] == "failed"}
-    assert rc == (1 if failed else 0) and doc["passed"] is (not failed)
+    assert "frequencies" in failed and "modal_order" not in failed and rc == 1
+
+
+def test_a_run_with_skips_and_no_failure_exits_zero(capsys):
+    """The machine on four isolators: its modal truncation is skipped (all 6 modes are
+    needed), every other case passes, and the run passes (exit status 0)."""
+    from mstmm.cli import main
+    rc = main(["crosscheck", "--model", str(examples_dir() / "rigid_body_on_springs.toml"),
+               "--json", "--quiet", "--no-time"])
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["counts"]["skipped"] == 1 and doc["counts"]["failed"] == 0
+    assert [c["case"] for c in doc["cases"] if c["status"] == "skipped"] == ["modal_order"]
+    assert rc == 0 and doc["passed"] is True
 
 
 def test_an_unusable_report_folder_is_refused_before_the_analyses(tmp_path):

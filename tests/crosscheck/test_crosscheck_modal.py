@@ -19,7 +19,9 @@ from mstmm.elements import Hinge
 from mstmm.modelfile import default_model_path, examples_dir, list_examples, load_model
 
 from crosscheck.compare import CASES, modal_verdicts
-from crosscheck.exudyn_model import ExudynSettings, build_exudyn_model
+from crosscheck.exudyn_model import ExudynSettings, build_exudyn_model, signed_epsilons, \
+    simulation_settings
+from mstmm.eigen import natural_frequencies
 from crosscheck.modal import MESH_CONVERGED, MIN_MESHES, convergence_study, exudyn_modes, \
     mstmm_modes, paired_mac
 from crosscheck.variants import turned_system
@@ -39,9 +41,10 @@ def test_cases_pass_on_every_model(path, turned):
     study = convergence_study(system, FMAX_HZ)
     verdicts = modal_verdicts(path.stem, study)
     beams = any(b.is_beam for b in system.bodies)
-    assert {v.case for v in verdicts} == {"frequencies" if beams else "frequencies_rigid",
-                                          "numerics", "mesh_convergence", "mode_count",
-                                          "mac"}
+    expected = {"numerics", "mesh_convergence", "mode_count", "mac"}
+    expected |= {"frequencies", "frequencies_extrapolated"} if beams else \
+        {"frequencies_rigid"}
+    assert {v.case for v in verdicts} == expected
     for v in verdicts:
         assert v.engine == "exudyn" and "exudyn" in v.name
         assert v.passed, (v.name, v.value, v.tolerance, v.details)
@@ -56,9 +59,10 @@ def test_exudyns_default_step_fails_the_numerics_case_on_the_turned_ufcmt():
     """Found by review: with exudyn's default forward difference (relativeEpsilon 1e-7)
     the turned UFCMT's frequencies moved by up to 0.49 % (0.23 % at 4 elements) while
     the unturned model's did not move, so the case passed by luck.  The numerics case
-    must see it: exudyn's own step-error estimate then exceeds its share of the
-    tolerance (measured at 4 elements: 1.6 x its share, the frequencies 0.30 % off
-    against 0.07 % with the central step, whose estimate is 0.03 x its share)."""
+    must see it: exudyn's own step-error estimate then exceeds the fifth of the
+    tolerance it may use (measured at 4 elements: estimate 7.9e-3, value 1.59 against
+    the limit 0.2, the frequencies 0.30 % off against 0.070 % with the central step,
+    whose estimate 1.2e-5 gives the value 0.002)."""
     system = turned_system(load_model(default_model_path()))
     forward = ExudynSettings(relative_epsilon=1e-7, central_differences=False)
     study = convergence_study(system, FMAX_HZ, meshes=(4,), settings=forward)
@@ -69,21 +73,134 @@ def test_exudyns_default_step_fails_the_numerics_case_on_the_turned_ufcmt():
     assert w["numerics"].passed and w["numerics"].value < 0.1, w["numerics"].value
 
 
+def _one_percent_errors(system):
+    """Every single 1 % error of a mass, an inertia (alone) or a hinge's translational or
+    rotational stiffnesses: (label, perturbed system)."""
+    out = []
+    for el in system.elements:
+        if isinstance(el, Hinge):
+            for f in ("k", "kr"):
+                v = np.asarray(getattr(el, f))
+                if (np.isfinite(v) & (v > 0)).any():
+                    out.append((f"{el.id}.{f}", dataclasses.replace(el, **{f: 1.01 * v})))
+        elif not el.is_beam and el.mass > 0:
+            out.append((f"{el.id}.mass", dataclasses.replace(el, mass=1.01 * el.mass)))
+            out.append((f"{el.id}.inertia", dataclasses.replace(el,
+                                                                inertia=1.01 * el.inertia)))
+    return [(lab, system.with_element(e)) for lab, e in out]
+
+
 @pytest.mark.parametrize("name", ["branched_tree", "closed_loop", "spring_mass_chain",
                                   "rigid_body_on_springs"])
-def test_a_one_percent_mass_error_on_any_body_fails_a_rigid_model(name):
+def test_a_one_percent_error_fails_a_rigid_model(name):
     """Found by review: the 0.5 % tolerance for beams let a 1 % mass error in the
-    generator pass on the models without beams.  They are judged at 1e-4: a 1 % error
-    of any one body's mass (exudyn only) must fail."""
+    generator pass on the models without beams, and then 1e-4 let some inertia-only and
+    rotational-stiffness errors pass.  Judged at 1e-5 (exudyn against MSTMM <= 1e-6),
+    every single 1 % error given to exudyn alone that moves a frequency by more than
+    1.1e-5 (MSTMM's own shift; exudyn's error could hide at most 1e-6 of it) must fail;
+    the rest move no frequency measurably, and are counted."""
     system = load_model(examples_dir() / f"{name}.toml")
     study = convergence_study(system, FMAX_HZ)
-    for body in [b for b in system.bodies if b.mass > 0]:
-        heavier = system.with_element(dataclasses.replace(
-            body, mass=1.01 * body.mass, inertia=1.01 * body.inertia))
-        wrong = dataclasses.replace(study, exudyn=(exudyn_modes(heavier, FMAX_HZ),))
-        v = {x.case: x for x in modal_verdicts("wrong", wrong)}
-        assert not v["frequencies_rigid"].passed, (name, body.id,
-                                                   v["frequencies_rigid"].value)
+    f0 = study.mstmm.frequencies_hz
+    invisible, seen = [], 0
+    for lab, wrong_system in _one_percent_errors(system):
+        shift = natural_frequencies(wrong_system, fmax_hz=FMAX_HZ).frequencies_hz
+        shift = np.abs(shift[:f0.size] / f0 - 1).max() if shift.size >= f0.size else 1.0
+        wrong = dataclasses.replace(study, exudyn=(exudyn_modes(wrong_system, FMAX_HZ),))
+        v = {x.case: x for x in modal_verdicts("wrong", wrong)}["frequencies_rigid"]
+        if shift > 1.1e-5:
+            assert not v.passed, (name, lab, shift, v.value)
+            seen += 1
+        else:
+            # e.g. the isolators' rotational stiffnesses of the machine on four
+            # isolators (1.4e-6): their translational springs at a distance carry the
+            # rocking; no frequency comparison can see such an error
+            invisible.append(lab)
+    assert seen >= len(invisible), (seen, invisible)
+
+
+@pytest.mark.parametrize("name,body", [("cantilever_beam", None), ("ufcmt", 33)])
+def test_a_one_percent_mass_error_fails_a_beam_model(name, body):
+    """Found by review: on models with beams every single 1 % error passed the 0.5 %
+    target.  The extrapolated case (1e-3) must fail a 1 % mass error of what carries the
+    modes (the cantilever's beam, by its density; the UFCMT's fly-cutting head 33)."""
+    path = default_model_path() if name == "ufcmt" else examples_dir() / f"{name}.toml"
+    system = load_model(path)
+    if body is None:
+        el = next(b for b in system.bodies if b.is_beam)
+        heavier = system.with_element(dataclasses.replace(el, rho=1.01 * el.rho))
+    else:
+        el = system.element(body)
+        heavier = system.with_element(dataclasses.replace(el, mass=1.01 * el.mass,
+                                                          inertia=1.01 * el.inertia))
+    meshes = (4, 8) if name == "ufcmt" else (64, 128)
+    good = {x.case: x for x in modal_verdicts("good", convergence_study(system, FMAX_HZ,
+                                                                         meshes=meshes))}
+    assert good["frequencies_extrapolated"].passed, good["frequencies_extrapolated"].value
+    study = convergence_study(system, FMAX_HZ, meshes=meshes)
+    runs = tuple(exudyn_modes(heavier, FMAX_HZ, ExudynSettings(beam_elements=n))
+                 for n in meshes)
+    wrong = dataclasses.replace(study, exudyn=runs)
+    v = {x.case: x for x in modal_verdicts("wrong", wrong)}
+    assert v["frequencies"].passed            # the 0.5 % target alone cannot see it
+    assert not v["frequencies_extrapolated"].passed, v["frequencies_extrapolated"].value
+
+
+def test_central_stiffness_is_the_mean_of_a_forward_and_a_backward_difference():
+    """The backward difference is real (exudyn accepts the negative step once its range
+    check is off, and divides by the same signed step): K(+e) and K(-e) differ, by an
+    amount that falls with the step (first order: the forward-backward difference is
+    2 e K'), and the central stiffness is their mean."""
+    system = turned_system(load_model(examples_dir() / "closed_loop.toml"))
+    K = {}
+    for e in (1e-3, 1e-4):
+        for sign in (1, -1):
+            m = build_exudyn_model(system, ExudynSettings(relative_epsilon=e,
+                                                          central_differences=False))
+            K[sign * e] = _forward(m, sign * e)
+    d3, d4 = np.abs(K[1e-3] - K[-1e-3]).max(), np.abs(K[1e-4] - K[-1e-4]).max()
+    assert d3 > 0 and d4 > 0
+    assert 5 < d3 / d4 < 20, (d3, d4)               # about 10: first order in the step
+    m = build_exudyn_model(system, ExudynSettings(relative_epsilon=1e-4))
+    np.testing.assert_array_equal(m.stiffness_matrix(), (K[1e-4] + K[-1e-4]) / 2)
+
+
+def _forward(model, eps):
+    import exudyn as exu
+    sim = simulation_settings(eps)
+    solver = exu.MainSolverStatic()
+    with signed_epsilons():
+        solver.InitializeSolver(model.mbs, sim)
+        n = solver.GetODE2size()
+        solver.ComputeJacobianODE2RHS(model.mbs, scalarFactor_ODE2=-1, scalarFactor_ODE2_t=0,
+                                      scalarFactor_ODE1=0)
+        K = np.array(solver.GetSystemJacobian())[:n, :n]
+        solver.FinalizeSolver(model.mbs, sim)
+    return K
+
+
+def test_the_eigen_solution_is_exudyns_with_forward_differences():
+    """ExudynModel.eigen replays ComputeODE2Eigenvalues' linear algebra: with exudyn's
+    forward step it gives exudyn's eigenvalues (with constraints: the closed loop)."""
+    for name in ("closed_loop", "cantilever_beam"):
+        system = load_model(examples_dir() / f"{name}.toml")
+        m = build_exudyn_model(system, ExudynSettings(beam_elements=4, damping="none",
+                                                      relative_epsilon=1e-7,
+                                                      central_differences=False))
+        ev, _ = m.mbs.ComputeODE2Eigenvalues(simulationSettings=simulation_settings(1e-7),
+                                             useAbsoluteValues=True)
+        ours, _ = m.eigen()
+        np.testing.assert_allclose(ours, np.sort(np.asarray(ev)), rtol=1e-12,
+                                   atol=1e-9 * np.max(ours))
+
+
+def test_no_mode_in_the_band_is_skipped_not_passed():
+    """Found by review: --fmax 1 passed 5 of 5 cases with nothing compared."""
+    system = load_model(examples_dir() / "closed_loop.toml")
+    v = {x.case: x for x in modal_verdicts("empty", convergence_study(system, 1.0))}
+    assert v["mode_count"].passed
+    for case in ("frequencies_rigid", "numerics", "mac"):
+        assert v[case].skipped and "nothing to compare" in v[case].skipped
 
 
 def test_adaptive_mesh_study_stops_at_the_first_converged_mesh():

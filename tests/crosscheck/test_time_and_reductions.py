@@ -135,7 +135,7 @@ def test_reductions(name):
             # a rigid body on springs driven in every direction: all 6 modes participate,
             # only the full modal model meets the tolerance; there is no truncation to
             # judge, and the case says so instead of passing (found by review)
-            assert v.skipped and "every one of the 6 modes" in v.skipped and not v.passed
+            assert v.skipped and "below the full 6 modes" in v.skipped and not v.passed
             continue
         assert v.passed, (v.name, v.value, v.details.get("recommended"))
     # Hankel singular values sorted, and the recommendation is a real reduction.  Only
