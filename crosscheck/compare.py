@@ -154,9 +154,10 @@ CASES = {
         "what is left is the difference of the two beam formulations (exudyn's rotary "
         "inertia of bending 0.01 rho I, shear factor 100) and the h^4 remainder, "
         "measured <= 3.3e-4 on the beam models, turned or not.  1e-3 fails every 1 % "
-        "error that moves a frequency by more than 0.13 %: 34 of the UFCMT's 89 single "
-        "1 % errors of a mass, an inertia or a hinge stiffness; the other 55 move no "
-        "frequency by more than 0.1 %, below what two beam formulations tell apart"),
+        "error that moves a frequency by more than 0.13 %: 26 of the UFCMT's 74 single "
+        "1 % errors of a mass, an inertia or a hinge's stiffnesses (31 with meshes 4 and "
+        "16: every one that moves a frequency by more than 0.1 %, and one more); 44 of the others move no frequency by more than 0.1 %, below what two beam "
+        "formulations tell apart"),
     "frequencies_rigid": Case(
         "frequencies_rigid", "exudyn",
         "max |f_exudyn / f_mstmm - 1| over the modes <= f_max, model without beams [-]",
@@ -284,15 +285,24 @@ def modal_verdicts(model: str, study) -> list:
                             "paired_exudyn_modes": [j + 1 for j in J], **settings})]
     if beams:
         fR = study.extrapolated()
-        if fR is None or len(fR) != len(ref):
-            val, ab_r, det = float("nan"), float("nan"), {
-                "note": "needs two meshes with the same number of modes as MSTMM"}
+        if fR is None:
+            # two meshes with different modes cannot be extrapolated; mesh_convergence
+            # fails on the same meshes, so the skip hides no pass
+            out.append(skipped_verdict(
+                CASES["frequencies_extrapolated"], model,
+                f"needs two meshes with the same modes; meshes run {list(study.meshes)} "
+                "(see mesh_convergence)"))
         else:
-            e = np.abs(fR / ref.frequencies_hz - 1.0)
-            val, ab_r = float(e.max()), float(np.abs(fR - ref.frequencies_hz).max())
-            det = {"extrapolated_hz": fR.tolist(), "from_meshes": list(study.meshes[-2:])}
-        out.append(verdict(CASES["frequencies_extrapolated"], model, val,
-                           max_abs_error=ab_r, max_rel_error=val, details=det))
+            fr_R = fR[J]                         # paired with MSTMM as the frequencies
+            e = np.abs(fr_R / fr - 1.0) if n else np.zeros(0)
+            val = float(e.max()) if n else 0.0
+            out.append(verdict(CASES["frequencies_extrapolated"], model, val,
+                               max_abs_error=float(np.abs(fr_R - fr).max()) if n else 0.0,
+                               max_rel_error=val,
+                               details={"extrapolated_hz": fR.tolist(),
+                                        "from_meshes": list(study.meshes[-2:]),
+                                        "pairing_between_meshes": "largest MAC, one to "
+                                                                  "one"}))
     err = float(study.step_error)
     out.append(verdict(CASES["numerics"], model, err / case.tolerance,
                        max_abs_error=float("nan"), max_rel_error=err,

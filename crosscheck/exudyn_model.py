@@ -109,7 +109,7 @@ class ExudynSettings:
         Stiffness-proportional damping coefficient for ``damping="rayleigh"``.
     relative_epsilon : float
         exudyn builds the stiffness matrix by numerical differentiation of the forces of
-        the spring-dampers and beams, with the step ``relative_epsilon *
+        the spring-dampers (the beams' stiffness is analytic), with the step ``relative_epsilon *
         max(minimumCoordinateSize = 0.01, |q|)``.  exudyn's default 1e-7 is too small for
         a model whose frames are turned away from the global axes: on the UFCMT turned by
         0.7 rad the round-off of the stiff hinges moved the soft modes by 0.23 % (3.2 % at

@@ -290,15 +290,24 @@ class ConvergenceStudy:
     def extrapolated(self) -> Optional[np.ndarray]:
         """exudyn's frequencies extrapolated to the infinitely fine mesh from its two
         finest meshes M < N, ``f_N + (f_N - f_M) / ((N/M)^2 - 1)`` (Richardson, the
-        linear element's h^2 convergence; independent of MSTMM).  None with fewer than
-        two meshes or a different number of modes at the two."""
+        linear element's h^2 convergence; independent of MSTMM), one per mode of the
+        finest mesh.  The modes of the two meshes are paired one to one by largest
+        total MAC, not by index (a coarse mesh may order close modes differently).  None
+        with fewer than two meshes, or when a mode of the finest mesh has no partner at
+        the other (a different number of modes)."""
         if len(self.meshes) < 2 or self.meshes == (0,):
             return None
         a, b = self.exudyn[-2], self.exudyn[-1]
         if len(a) != len(b):
             return None
+        if not len(b):
+            return np.zeros(0)
+        from scipy.optimize import linear_sum_assignment
+        Ib, Ja = linear_sum_assignment(-mac_matrix(b.shapes, a.shapes))
+        fa = np.empty(len(b))
+        fa[Ib] = a.frequencies_hz[Ja]
         r = (self.meshes[-1] / self.meshes[-2]) ** 2 - 1.0
-        return b.frequencies_hz + (b.frequencies_hz - a.frequencies_hz) / r
+        return b.frequencies_hz + (b.frequencies_hz - fa) / r
 
     @property
     def converged(self) -> bool:
@@ -364,6 +373,10 @@ def convergence_study(system, fmax_hz: float, meshes: Optional[Sequence[int]] = 
     elif meshes is None:
         meshes = MESH_SEQUENCE
     meshes = tuple(int(m) for m in meshes)
+    if has_beams and (not meshes or min(meshes) < 1 or list(meshes) != sorted(set(meshes))):
+        # the verdicts use the last mesh as the finest (found by review: (128, 16) judged
+        # 16 and passed the convergence case with a negative estimate)
+        raise ValueError(f"meshes must be strictly increasing integers >= 1, got {meshes}")
     runs, done = [], []
     for n in meshes:
         s = dataclasses.replace(settings, beam_elements=max(n, 1))

@@ -63,10 +63,13 @@ def test_skipped_cases_are_listed_and_do_not_fail(capsys):
                "--meshes", "4", "8", "--json", "--quiet", "--no-time"])
     doc = json.loads(capsys.readouterr().out)
     skipped = [c for c in doc["cases"] if c["status"] == "skipped"]
-    assert {c["case"] for c in skipped} == {"frf_full", "balred_order", "modal_order"}
+    # the extrapolation too: 4 and 8 elements do not have the same modes
+    assert {c["case"] for c in skipped} == {"frf_full", "balred_order", "modal_order",
+                                            "frequencies_extrapolated"}
     for c in skipped:
-        assert c["passed"] is False and c["value"] is None and "no inputs" in c["skipped"]
-    assert doc["counts"]["skipped"] == 3
+        assert c["passed"] is False and c["value"] is None
+        assert "no inputs" in c["skipped"] or "same modes" in c["skipped"]
+    assert doc["counts"]["skipped"] == 4
     # the coarse meshes fail the frequency case (exit 1): the skips are not failures
     failed = {c["case"] for c in doc["cases"] if c["status"] == "failed"}
     assert "frequencies" in failed and "modal_order" not in failed and rc == 1
@@ -92,3 +95,16 @@ def test_an_unusable_report_folder_is_refused_before_the_analyses(tmp_path):
                        timeout=120)
     assert r.returncode == 2 and "--report" in r.stderr and "not a folder" in r.stderr
     assert r.stdout == "" and "exudyn eigen" not in r.stderr
+
+
+def test_turned_variant_files_are_removed_at_exit(tmp_path):
+    """The turned model files live in a temporary folder for the run only (review:
+    every --turned run left one behind)."""
+    import os
+    env = dict(os.environ, TMPDIR=str(tmp_path))
+    r = subprocess.run([sys.executable, "-m", "mstmm.cli", "crosscheck", "--model", MODEL,
+                        "--turned", "--no-time", "--no-reductions", "--json", "--quiet"],
+                       capture_output=True, text=True, timeout=300, env=env)
+    assert r.returncode == 0, r.stderr
+    assert len(json.loads(r.stdout)["models"]) == 2
+    assert not list(tmp_path.glob("crosscheck_turned_*"))

@@ -181,17 +181,85 @@ def _forward(model, eps):
 
 def test_the_eigen_solution_is_exudyns_with_forward_differences():
     """ExudynModel.eigen replays ComputeODE2Eigenvalues' linear algebra: with exudyn's
-    forward step it gives exudyn's eigenvalues (with constraints: the closed loop)."""
-    for name in ("closed_loop", "cantilever_beam"):
-        system = load_model(examples_dir() / f"{name}.toml")
+    forward step it gives exudyn's eigenvalues and eigenvectors.  The cantilever has
+    constraints (12 algebraic equations) but an analytic stiffness; the turned UFCMT
+    has both (60 equations, numerically differentiated connectors)."""
+    models = [load_model(examples_dir() / "cantilever_beam.toml"),
+              turned_system(load_model(default_model_path()))]
+    for system in models:
         m = build_exudyn_model(system, ExudynSettings(beam_elements=4, damping="none",
                                                       relative_epsilon=1e-7,
                                                       central_differences=False))
-        ev, _ = m.mbs.ComputeODE2Eigenvalues(simulationSettings=simulation_settings(1e-7),
-                                             useAbsoluteValues=True)
-        ours, _ = m.eigen()
-        np.testing.assert_allclose(ours, np.sort(np.asarray(ev)), rtol=1e-12,
+        assert m.n_ae > 0
+        ev, vec = m.mbs.ComputeODE2Eigenvalues(simulationSettings=simulation_settings(1e-7),
+                                               useAbsoluteValues=True)
+        ours, our_vec = m.eigen()
+        np.testing.assert_allclose(ours, np.asarray(ev), rtol=1e-12,
                                    atol=1e-9 * np.max(ours))
+        np.testing.assert_allclose(our_vec, np.asarray(vec), rtol=0, atol=1e-12)
+
+
+def test_exudyn_modes_solve_the_mean_stiffness_once():
+    """Found by review: exudyn_modes averaged the eigenvalues of the +eps and -eps
+    solutions (first order only; the shapes were the forward solution's, MAC 0.9964 on
+    the turned UFCMT).  Its frequencies and shapes must be those of the one solution of
+    the mean stiffness (the averaged eigenvalues differ from them by 8e-3 at this
+    step).  rtol 1e-5: two identical exudyn solutions of the turned UFCMT differ by up
+    to 2.8e-6 on its soft modes 1-2 (measured; exudyn's Jacobian is not bit-for-bit
+    repeatable, and the 100 N m/rad springs beside 3e11 N/m ones make those modes
+    ill-conditioned)."""
+    system = turned_system(load_model(default_model_path()))
+    st = ExudynSettings(beam_elements=4)
+    ex = exudyn_modes(system, FMAX_HZ, st)
+    m = build_exudyn_model(system, dataclasses.replace(st, damping="none"))
+    ev, _ = m.eigen()                         # grounded machine: no rigid-body modes
+    n = len(ex)
+    np.testing.assert_allclose(ex.frequencies_hz, np.sqrt(ev[:n]) / (2 * np.pi),
+                               rtol=1e-5)
+    ref = mstmm_modes(system, FMAX_HZ)
+    assert paired_mac(ref, ex).min() > 0.999     # 0.99988 at 4 elements; 0.9964 before
+
+
+def test_mac_pairing_is_one_to_one_when_the_counts_differ():
+    """With a mode missing, the modes are paired by largest total MAC, each exudyn mode
+    at most once (review: argmax per row could pair two MSTMM modes with one)."""
+    from crosscheck.compare import _pairing
+    system = load_model(examples_dir() / "closed_loop.toml")
+    ref = mstmm_modes(system, 200.0)
+    ex = exudyn_modes(system, 200.0)
+    keep = [j for j in range(len(ex)) if j != 1]                  # drop exudyn's mode 2
+    short = dataclasses.replace(ex, frequencies_hz=ex.frequencies_hz[keep],
+                                shapes=ex.shapes[:, keep])
+    I, J, how = _pairing(ref, short)
+    assert how.startswith("largest MAC") and len(set(J)) == len(J) == len(short)
+    assert 1 not in I                                            # mode 2 has no partner
+    v = {x.case: x for x in modal_verdicts("short", dataclasses.replace(
+        convergence_study(system, 200.0), exudyn=(short,)))}
+    assert not v["mode_count"].passed and v["mac"].value > 0.999
+
+
+def test_extrapolation_pairs_the_meshes_by_mac():
+    """At 16 elements the cantilever's modes 6-8 come in another order than at 32
+    (review: pairing by index extrapolated them to 2.4e-3 / -2.75e-3); paired by MAC
+    the extrapolation from (16, 32) is 1.8e-3 and from (32, 64) 3.6e-4 (measured)."""
+    system = load_model(examples_dir() / "cantilever_beam.toml")
+    v16 = {x.case: x for x in modal_verdicts("c", convergence_study(system, FMAX_HZ,
+                                                                     meshes=(16, 32)))}
+    v32 = {x.case: x for x in modal_verdicts("c", convergence_study(system, FMAX_HZ,
+                                                                     meshes=(32, 64)))}
+    assert v16["frequencies_extrapolated"].value < 2.0e-3
+    assert v32["frequencies_extrapolated"].value < 5e-4
+    # different numbers of modes at the two meshes: skipped (mesh_convergence fails)
+    v = {x.case: x for x in modal_verdicts("c", convergence_study(system, FMAX_HZ,
+                                                                   meshes=(8, 128)))}
+    assert v["frequencies_extrapolated"].skipped and not v["mesh_convergence"].passed
+
+
+@pytest.mark.parametrize("meshes", [(128, 16), (4, 4), (0, 8)])
+def test_meshes_must_be_strictly_increasing(meshes):
+    system = load_model(examples_dir() / "cantilever_beam.toml")
+    with pytest.raises(ValueError, match="strictly increasing"):
+        convergence_study(system, FMAX_HZ, meshes=meshes)
 
 
 def test_no_mode_in_the_band_is_skipped_not_passed():

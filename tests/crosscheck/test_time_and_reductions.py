@@ -158,7 +158,7 @@ def test_a_model_without_channels_lists_its_time_and_reduction_cases_as_skipped(
     reduction cases missing from cases[].  They are listed, skipped, with the reason."""
     from crosscheck.run import Options, check_model
     path = examples_dir() / "free_free_beam.toml"
-    check = check_model(path, Options(meshes=(4, 8)))
+    check = check_model(path, Options(meshes=(64, 128)))
     skipped = {v.case for v in check.verdicts if v.skipped}
     assert skipped == {"time_force", "time_ground", "frf_full", "balred_order",
                        "modal_order"}
