@@ -142,6 +142,94 @@ def test_bearings_at_or_below_the_papers_maxima(ufcmt):
     assert t34.k[2] <= 2336.04e6 * (1 + 1e-9)
 
 
+def test_bed_mounts_are_six_equal_mounts_inside_the_bed(ufcmt):
+    # the bed's k_z, kr_x and kr_y (hinge 42) come from the same six levelling mounts of
+    # one vertical stiffness k_v (ufcmt_prior.toml): k_z = 6 k_v, kr_x = 6 k_v y^2,
+    # kr_y = 4 k_v x^2 (two rows at y = +-y, mounts at x = 0, +-x); the calibrated terms
+    # must imply a layout that fits under the 2.6 x 2.1 m bed (body 41's bounds)
+    system, _, _, _ = ufcmt
+    h, bed = system.element(42), system.element(41)
+    k_v = h.k[2] / 6
+    y = np.sqrt(h.kr[0] / (6 * k_v))
+    x = np.sqrt(h.kr[1] / (4 * k_v))
+    assert y < bed.bounds[1][1] and x < bed.bounds[1][0], (x, y)
+
+
+# Overlaps of the bodies' boxes that the geometry has, each with its reason; any other
+# overlap of two boxes (beams as boxes of their section's equivalent rectangle about the
+# axis) is an error of the model's geometry (issue 9 review, docs/ufcmt_model.md 9.10)
+_STATIONARY_HOUSING = 35
+_PHYSICAL_OVERLAPS = {
+    frozenset((9, 4)): "the slider's box is its envelope; its wing runs under the left "
+                       "upper guideway (the overhang of the box guideway)",
+    frozenset((9, 7)): "as (9, 4), the right wing under the right upper guideway",
+    frozenset((35, 37)): "the bridge's box covers both the granite (z >= 2.30) and the "
+                         "spindle housing hanging below it to z = 2.11; the column's top "
+                         "lies beside the housing, not in it",
+    frozenset((35, 39)): "as (35, 37)",
+    frozenset((18, 15)): "the massless flake 18 is the shaft's junction at the journal's "
+                         "lower Gauss point, inside the shaft (its box is the shaft's section)",
+    frozenset((18, 20)): "as (18, 15)",
+}
+# the rotating parts inside the housing's bore: concentric, separated by the journal film
+# and the motor air gap (checked radially below)
+_IN_THE_BORE = {15, 18, 20, 25, 23}
+
+
+def _box(el):
+    if getattr(el, "is_beam", False):
+        a, b = np.asarray(el.start, float), np.asarray(el.end, float)
+        R = np.asarray(el.frame, float)   # rows of R: columns are the local axes
+        half = np.array([0.0, np.sqrt(3 * el.Iz / el.A), np.sqrt(3 * el.Iy / el.A)])
+        ext = np.abs(R) @ half
+        return np.minimum(a, b) - ext, np.maximum(a, b) + ext
+    return np.asarray(el.bounds[0], float), np.asarray(el.bounds[1], float)
+
+
+def _overlaps(system):
+    els = [e for e in system.elements if getattr(e, "is_beam", False)
+           or getattr(e, "bounds", None) is not None]
+    out = set()
+    for i, a in enumerate(els):
+        for b in els[i + 1:]:
+            (a0, a1), (b0, b1) = _box(a), _box(b)
+            if np.all(np.minimum(a1, b1) - np.maximum(a0, b0) > 1e-6):
+                out.add(frozenset((a.id, b.id)))
+    return out
+
+
+def test_bodies_do_not_overlap_except_where_physical(ufcmt):
+    system, _, _, _ = ufcmt
+    unexplained = {p for p in _overlaps(system)
+                   if p not in _PHYSICAL_OVERLAPS
+                   and not (_STATIONARY_HOUSING in p and (set(p) - {35}) <= _IN_THE_BORE)
+                   # the arms in the housing sleeve: a known defect, the strict xfail below
+                   and not (_STATIONARY_HOUSING in p and (set(p) - {35}) <= {45, 47, 49, 51})}
+    assert not unexplained, sorted(tuple(sorted(p)) for p in unexplained)
+
+
+def test_rotor_clears_the_motor_stator():
+    # bridge 35's note: the motor-stator sleeve is r 161..200 mm, the rotor 23 r 130..160 mm
+    # (a 1 mm air gap); the rotor's box must lie inside the stator's bore
+    system = load_model(default_model_path())
+    lo, hi = np.asarray(system.element(23).bounds)
+    axis = np.array([-0.325, 0.0])
+    assert np.max(np.abs(np.r_[lo[:2] - axis, hi[:2] - axis])) < 0.161
+
+
+@pytest.mark.xfail(strict=True, reason="the head's arms (z 2.03..2.13, from r 150 mm) reach "
+                   "20 mm into the stationary journal/thrust sleeve (r 130..200 mm from "
+                   "z 2.11); arms that fit (80 mm deep) make the rotating assembly 205.9 kg, "
+                   "outside the 5 % band (docs/ufcmt_model.md section 9, item 10)")
+def test_head_arms_clear_the_housing_sleeve(ufcmt):
+    system, _, _, _ = ufcmt
+    for aid in (45, 47, 49, 51):
+        lo, hi = _box(system.element(aid))
+        r_in = min(np.hypot(*(np.asarray(system.element(aid).start)[:2] - [-0.325, 0.0])),
+                   np.hypot(*(np.asarray(system.element(aid).end)[:2] - [-0.325, 0.0])))
+        assert hi[2] <= 2.11 + 1e-9 or r_in >= 0.20 - 1e-9, (aid, hi[2], r_in)
+
+
 def test_every_body_is_realizable(ufcmt):
     system, _, _, _ = ufcmt
     for e in system.bodies:
